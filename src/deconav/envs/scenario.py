@@ -1,0 +1,337 @@
+"""Scenarios: YAML files that describe a world, shipped in the package or written by users.
+
+A scenario file has these sections (all but ``map`` optional)::
+
+    name: my-site
+    description: one line shown by `deconav scenarios`
+    extends: env1-static            # start from another scenario (name or path), then override
+    map:                            # either shapes rasterised onto a grid ...
+      resolution: 0.025
+      bounds: [xmin, ymin, xmax, ymax]
+      shapes: [{type: rectangle, center: [x, y], size: [w, h], angle: 0}, ...]
+    # map: {map_server: floor.yaml}  ... or a ROS map_server file (path relative to this file)
+    robot: {collision_radius: 0.2, v_max: 0.22, w_max: 2.84, accel_max: .inf, alpha_max: .inf}
+    lidar: {beams: 24, range_min: 0.12, range_max: 3.5, noise_std: 0.0, dropout: 0.0}
+    episode: {dt: 0.2, max_steps: 500, goal_tolerance: 0.25, min_goal_distance: 1.5,
+              spawn_clearance: 0.3, start_regions: [[xmin, ymin, xmax, ymax]], goal_regions: ...}
+    moving_obstacles:
+      - {motion: bounce|patrol|wander, radius: 0.15, speed: [0.1, 0.3], count: 1,
+         waypoints: [[x, y], ...], turn_std: 1.0, appear: [first_step, last_step]}
+    reward: default                 # a preset name or a mapping, see deconav.envs.reward
+
+A ROS map_server YAML (``image:``, ``resolution:``, ...) is accepted as a scenario too: its map,
+with the default robot, lidar and episode rules.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from deconav.errors import ConfigError, DecoNavError
+from deconav.sim.grid import OccupancyGrid, _yaml_problem, load_map_server, rasterize
+from deconav.sim.world import MOTIONS, DiscSpec, EpisodeSpec, LidarSpec, RobotSpec, WorldSpec
+
+_SECTIONS = {
+    "name",
+    "description",
+    "extends",
+    "map",
+    "robot",
+    "lidar",
+    "episode",
+    "moving_obstacles",
+    "reward",
+}
+
+
+@dataclass
+class Scenario:
+    """A parsed scenario: the simulator's world plus the environment's reward settings."""
+
+    name: str
+    description: str
+    world: WorldSpec
+    reward: Any = "default"
+    source: str = ""
+    raw: dict = field(default_factory=dict, repr=False)
+
+
+def builtin_dir() -> Path:
+    return Path(str(resources.files("deconav") / "scenarios"))
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped with deconav, sorted."""
+    return sorted(p.stem for p in builtin_dir().glob("*.yaml"))
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """Path of a scenario given a built-in name or a file path; a clear error otherwise."""
+    text = str(name_or_path)
+    builtin = builtin_dir() / f"{text}.yaml"
+    if builtin.is_file():
+        return builtin
+    path = Path(text).expanduser()
+    if path.is_file():
+        return path
+    if text.endswith((".yaml", ".yml")) or "/" in text:
+        raise DecoNavError(f"{text}: scenario file not found")
+    raise DecoNavError(
+        f"{text}: unknown scenario; built-in ones are {', '.join(builtin_names())}, "
+        "or give the path of a scenario YAML"
+    )
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise DecoNavError(f"{path}: file not found") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(path, None, f"not valid YAML ({_yaml_problem(exc)})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(path, None, f"cannot read: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(path, None, "expected a mapping of scenario sections")
+    return data
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _load_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    if path.resolve() in seen:
+        raise ConfigError(path, "extends", "scenarios extend each other in a loop")
+    data = _read_yaml(path)
+    if "image" in data and "resolution" in data and "map" not in data:
+        # A bare ROS map_server file: use it as the map of a default scenario.
+        return {"name": path.stem, "description": f"map_server map {path.name}",
+                "map": {"map_server": str(path.resolve())}}  # fmt: skip
+    unknown = set(data) - _SECTIONS
+    if unknown:
+        raise ConfigError(
+            path, sorted(unknown)[0], f"unknown section; known: {', '.join(sorted(_SECTIONS))}"
+        )
+    # Paths inside the file are relative to it; make them absolute before merging.
+    m = data.get("map")
+    if isinstance(m, dict) and "map_server" in m:
+        m["map_server"] = str((path.parent / str(m["map_server"])).resolve())
+    if "extends" in data:
+        parent = data.pop("extends")
+        parent_path = (
+            resolve(parent)
+            if (builtin_dir() / f"{parent}.yaml").is_file()
+            else (path.parent / str(parent))
+        )
+        if not parent_path.is_file():
+            raise ConfigError(path, "extends", f"no scenario named or at {parent!r}")
+        data = _merge(_load_raw(parent_path, (*seen, path.resolve())), data)
+    return data
+
+
+def _fill(cls: type, values: Any, source: Path, section: str, **extra: Any) -> Any:
+    """Build dataclass ``cls`` from a mapping, checking names and types field by field."""
+    if values is None:
+        values = {}
+    if not isinstance(values, Mapping):
+        raise ConfigError(source, section, f"expected a mapping, got {values!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = dict(extra)
+    for key, value in values.items():
+        where = f"{section}.{key}"
+        if key not in fields:
+            raise ConfigError(source, where, f"unknown field; known: {', '.join(fields)}")
+        default = fields[key].default
+        kwargs[key] = _coerce(value, default, source, where)
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(source, section, str(exc)) from None
+
+
+def _coerce(value: Any, default: Any, source: Path, where: str) -> Any:
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(source, where, f"expected true or false, got {value!r}")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(source, where, f"expected an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+            raise ConfigError(source, where, f"expected a number, got {value!r}")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(source, where, f"expected a string, got {value!r}")
+        return value
+    return value  # lists and tuples are checked by the section's own validation
+
+
+def _number_list(value: Any, n: int | None, source: Path, where: str) -> list[float]:
+    ok = isinstance(value, (list, tuple)) and (n is None or len(value) == n)
+    if ok:
+        ok = all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        )
+    if not ok:
+        what = f"{n} numbers" if n else "a list of numbers"
+        raise ConfigError(source, where, f"expected {what}, got {value!r}")
+    return [float(v) for v in value]
+
+
+def _regions(value: Any, source: Path, where: str) -> list[tuple[float, float, float, float]] | None:
+    if value is None:
+        return None
+    if not isinstance(value, list) or not value:
+        raise ConfigError(source, where, "expected a list of [xmin, ymin, xmax, ymax] rectangles")
+    out = []
+    for i, r in enumerate(value):
+        x0, y0, x1, y1 = _number_list(r, 4, source, f"{where}[{i}]")
+        if x1 <= x0 or y1 <= y0:
+            raise ConfigError(source, f"{where}[{i}]", "need xmin < xmax and ymin < ymax")
+        out.append((x0, y0, x1, y1))
+    return out
+
+
+def _grid(spec: Any, source: Path) -> OccupancyGrid:
+    if not isinstance(spec, Mapping):
+        raise ConfigError(source, "map", "missing; give resolution, bounds and shapes, or map_server")
+    if "map_server" in spec:
+        return load_map_server(spec["map_server"])
+    res = spec.get("resolution")
+    if isinstance(res, bool) or not isinstance(res, (int, float)) or not res > 0:
+        raise ConfigError(source, "map.resolution", f"expected a positive number, got {res!r}")
+    bounds = _number_list(spec.get("bounds"), 4, source, "map.bounds")
+    if bounds[2] <= bounds[0] or bounds[3] <= bounds[1]:
+        raise ConfigError(source, "map.bounds", "need xmin < xmax and ymin < ymax")
+    shapes = spec.get("shapes", [])
+    if not isinstance(shapes, list):
+        raise ConfigError(source, "map.shapes", "expected a list of shapes")
+    unknown = set(spec) - {"resolution", "bounds", "shapes"}
+    if unknown:
+        raise ConfigError(source, f"map.{sorted(unknown)[0]}", "unknown field")
+    return rasterize(tuple(bounds), float(res), shapes, str(source), "map.shapes")  # type: ignore[arg-type]
+
+
+def _discs(items: Any, source: Path) -> list[DiscSpec]:
+    if items is None:
+        return []
+    if not isinstance(items, list):
+        raise ConfigError(source, "moving_obstacles", "expected a list of obstacle groups")
+    out = []
+    for i, item in enumerate(items):
+        where = f"moving_obstacles[{i}]"
+        d = _fill(DiscSpec, item, source, where)
+        if d.motion not in MOTIONS:
+            raise ConfigError(source, f"{where}.motion", f"use one of {', '.join(MOTIONS)}")
+        speed = d.speed
+        if isinstance(speed, (int, float)) and not isinstance(speed, bool):
+            speed = [speed, speed]
+        lo, hi = _number_list(speed, 2, source, f"{where}.speed")
+        if not 0 <= lo <= hi:
+            raise ConfigError(source, f"{where}.speed", "need 0 <= low <= high")
+        d.speed = (lo, hi)
+        if not d.radius > 0:
+            raise ConfigError(source, f"{where}.radius", "must be positive")
+        if d.count < 1:
+            raise ConfigError(source, f"{where}.count", "must be at least 1")
+        if d.motion == "patrol":
+            pts = d.waypoints
+            if not isinstance(pts, list) or len(pts) < 2:
+                raise ConfigError(source, f"{where}.waypoints", "a patrol needs 2 or more points")
+            d.waypoints = [
+                tuple(_number_list(p, 2, source, f"{where}.waypoints[{j}]"))  # type: ignore[misc]
+                for j, p in enumerate(pts)
+            ]
+        if d.appear is not None:
+            a, b = _number_list(d.appear, 2, source, f"{where}.appear")
+            if not 0 <= a <= b or a != int(a) or b != int(b):
+                raise ConfigError(source, f"{where}.appear", "need whole steps 0 <= first <= last")
+            d.appear = (int(a), int(b))
+        out.append(d)
+    return out
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name, or a scenario / map_server YAML file by path."""
+    path = resolve(name_or_path)
+    raw = _load_raw(path)
+    grid = _grid(raw.get("map"), path)
+    robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
+    lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
+    ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
+    if ep_raw is None and raw.get("episode") is not None:
+        raise ConfigError(path, "episode", "expected a mapping")
+    ep_raw = ep_raw or {}
+    starts = _regions(ep_raw.pop("start_regions", None), path, "episode.start_regions")
+    goals = _regions(ep_raw.pop("goal_regions", None), path, "episode.goal_regions")
+    episode = _fill(EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals)
+    _check_positive(path, "robot", robot, ("collision_radius", "v_max", "w_max", "accel_max",
+                                           "alpha_max"))  # fmt: skip
+    _check_positive(path, "lidar", lidar, ("beams", "range_max"))
+    _check_positive(path, "episode", episode, ("dt", "max_steps", "goal_tolerance"))
+    if not 0 <= lidar.range_min < lidar.range_max:
+        raise ConfigError(path, "lidar.range_min", "need 0 <= range_min < range_max")
+    if not (0 <= lidar.dropout <= 1 and lidar.noise_std >= 0):
+        raise ConfigError(path, "lidar.dropout", "need 0 <= dropout <= 1 and noise_std >= 0")
+    discs = _discs(raw.get("moving_obstacles"), path)
+    _check_patrols(grid, discs, path)
+    world = WorldSpec(grid, robot, lidar, episode, discs)
+    name = raw.get("name", path.stem)
+    return Scenario(
+        name=str(name),
+        description=str(raw.get("description", "")),
+        world=world,
+        reward=raw.get("reward", "default"),
+        source=str(path),
+        raw=raw,
+    )
+
+
+def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> None:
+    """A patrol route must keep the whole disc off the static map (workers don't walk through
+    walls)."""
+    clear = grid.clearance
+    rows, cols = clear.shape
+    for i, d in enumerate(discs):
+        pts = d.waypoints if d.motion == "patrol" else []
+        for j in range(len(pts)):
+            (x0, y0), (x1, y1) = pts[j], pts[(j + 1) % len(pts)]
+            n = max(2, int(math.hypot(x1 - x0, y1 - y0) / (0.5 * grid.resolution)))
+            for k in range(n + 1):
+                x = x0 + (x1 - x0) * k / n
+                y = y0 + (y1 - y0) * k / n
+                r, c = grid.world_to_cell(x, y)
+                inside = 0 <= r < rows and 0 <= c < cols
+                if not inside or clear[r, c] < d.radius:
+                    raise ConfigError(
+                        source,
+                        f"moving_obstacles[{i}].waypoints[{j}]",
+                        f"the route from {pts[j]} to {pts[(j + 1) % len(pts)]} runs into the "
+                        f"static map near ({x:.2f}, {y:.2f})",
+                    )
+
+
+def _check_positive(source: Path, section: str, obj: Any, names: tuple[str, ...]) -> None:
+    for n in names:
+        if not getattr(obj, n) > 0:
+            raise ConfigError(source, f"{section}.{n}", f"must be positive, got {getattr(obj, n)}")

@@ -1,0 +1,254 @@
+"""A batch of N independent worlds of one scenario, stepped in one compiled call.
+
+>>> sim = BatchSim(world, num_envs=256, seed=0)
+>>> sim.reset()                       # new episodes everywhere
+>>> sim.step(np.tile([0.22, 0.0], (256, 1)))   # (v, w) per environment
+>>> sim.ranges.shape, sim.collided.sum()
+
+All state lives in NumPy arrays on the object (``pose``, ``ranges``, ``collided``, ...); step and
+reset overwrite them in place. The simulator knows nothing about rewards or observations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import ndimage
+
+from deconav.errors import DecoNavError
+from deconav.sim import kernels
+from deconav.sim.world import MOTIONS, WorldSpec
+
+
+def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
+    """One well-mixed 64-bit state per seed (neighbouring seeds give unrelated streams)."""
+    return np.array(
+        [np.random.SeedSequence(int(s)).generate_state(1, np.uint64)[0] for s in seeds],
+        dtype=np.uint64,
+    )
+
+
+class BatchSim:
+    """``num_envs`` copies of ``world``, each with its own random stream.
+
+    Args:
+        world: the scenario's map, robot, lidar, episode rules and moving obstacles.
+        num_envs: number of environments stepped together.
+        seed: environment ``i`` is seeded with ``seed + i``; None draws fresh entropy.
+    """
+
+    def __init__(self, world: WorldSpec, num_envs: int, seed: int | None = None):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.world = world
+        self.num_envs = n = int(num_envs)
+        grid = world.grid
+        robot, lidar, ep = world.robot, world.lidar, world.episode
+        framed = grid.framed()
+        self.clear_field = framed.clearance
+        self.origin = framed.origin
+        self.res = float(grid.resolution)
+        self.beam_cos = np.cos(lidar.offsets)
+        self.beam_sin = np.sin(lidar.offsets)
+
+        self._prepare_candidates()
+        self._prepare_discs()
+
+        b = lidar.beams
+        self.pose = np.zeros((n, 3))
+        self.vel = np.zeros((n, 2))
+        self.goal = np.zeros((n, 2))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.rng = np.zeros(n, dtype=np.uint64)
+        self.path_len = np.zeros(n)
+        self.min_clear = np.zeros(n)
+        self.ranges = np.zeros((n, b), dtype=np.float32)
+        self.clearance = np.zeros(n)
+        self.goal_dist = np.zeros(n)
+        self.heading_err = np.zeros(n)
+        self.collided = np.zeros(n, dtype=bool)
+        self.reached = np.zeros(n, dtype=bool)
+        self.truncated = np.zeros(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+        self._work = np.zeros((n, 4, b))  # per-env lidar scratch (directions, march state)
+        self._act = np.zeros((n, b), dtype=np.int64)
+
+        dt = ep.dt
+        self._dv = robot.accel_max * dt if math.isfinite(robot.accel_max) else 1e9
+        self._dw = robot.alpha_max * dt if math.isfinite(robot.alpha_max) else 1e9
+        self.seed(seed)
+
+    # -- setup ---------------------------------------------------------------------------------
+
+    def _prepare_candidates(self) -> None:
+        """Cells where starts, goals and discs may be placed: the reachable free space."""
+        grid, world = self.world.grid, self.world
+        ep = world.episode
+        clear = grid.clearance
+        drivable = clear >= world.robot.collision_radius
+        labels, count = ndimage.label(drivable)
+        if count == 0:
+            raise DecoNavError("the map has no free space wide enough for the robot")
+        sizes = ndimage.sum_labels(drivable, labels, index=np.arange(1, count + 1))
+        reachable = labels == (1 + int(np.argmax(sizes)))
+        X, Y = grid.cell_centers()
+        self.reachable = reachable
+
+        def cells(regions, what: str) -> np.ndarray:
+            ok = reachable & (clear >= ep.spawn_clearance)
+            if regions:
+                inside = np.zeros_like(ok)
+                for x0, y0, x1, y1 in regions:
+                    inside |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+                ok &= inside
+            if not ok.any():
+                raise DecoNavError(
+                    f"no {what} position is free, reachable and {ep.spawn_clearance} m from "
+                    "obstacles; enlarge the region or lower spawn_clearance"
+                )
+            return np.ascontiguousarray(np.c_[X[ok], Y[ok]])
+
+        self.start_cands = cells(ep.start_regions, "start")
+        self.goal_cands = cells(ep.goal_regions, "goal")
+        r_max = max((d.radius for d in world.discs), default=0.0)
+        disc_ok = reachable & (clear >= r_max + 0.5 * grid.resolution)
+        if not disc_ok.any():
+            disc_ok = reachable
+        self.disc_cands = np.ascontiguousarray(np.c_[X[disc_ok], Y[disc_ok]])
+
+    def _prepare_discs(self) -> None:
+        specs = [d for d in self.world.discs for _ in range(d.count)]
+        m = len(specs)
+        n = self.num_envs
+        self.disc_kind = np.array([MOTIONS.index(d.motion) for d in specs], dtype=np.int64)
+        self.disc_radius = np.array([d.radius for d in specs], dtype=np.float64)
+        self.disc_speed_lo = np.array([d.speed[0] for d in specs], dtype=np.float64)
+        self.disc_speed_hi = np.array([d.speed[1] for d in specs], dtype=np.float64)
+        self.disc_turn_std = np.array([d.turn_std for d in specs], dtype=np.float64)
+        self.disc_appear_lo = np.array([d.appear[0] if d.appear else -1 for d in specs], np.int64)
+        self.disc_appear_hi = np.array([d.appear[1] if d.appear else -1 for d in specs], np.int64)
+        w = max((len(d.waypoints) for d in specs), default=1) or 1
+        self.disc_wp = np.zeros((m, w, 2))
+        self.disc_wp_count = np.ones(m, dtype=np.int64)
+        for j, d in enumerate(specs):
+            if d.waypoints:
+                self.disc_wp[j, : len(d.waypoints)] = d.waypoints
+                self.disc_wp_count[j] = len(d.waypoints)
+        self.disc_pos = np.zeros((n, m, 2))
+        self.disc_vel = np.zeros((n, m, 2))
+        self.disc_speed = np.zeros((n, m))
+        self.disc_wp_idx = np.zeros((n, m), dtype=np.int64)
+        self.disc_active = np.zeros((n, m), dtype=bool)
+        self.disc_appear = np.full((n, m), -1, dtype=np.int64)
+
+    # -- API -----------------------------------------------------------------------------------
+
+    def seed(self, seed: int | Sequence[int] | None) -> None:
+        """Seed every environment: an int gives ``seed + i``; a sequence gives one per env."""
+        if seed is None:
+            seeds = np.random.SeedSequence().generate_state(self.num_envs, np.uint64)
+            self.rng[:] = seeds
+            return
+        if np.isscalar(seed):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)  # type: ignore[arg-type]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"expected {self.num_envs} seeds, got {len(seeds)}")
+        self.rng[:] = _seed_states(seeds)
+
+    def seed_env(self, i: int, seed: int) -> None:
+        """Seed environment ``i`` alone."""
+        self.rng[i] = _seed_states([seed])[0]
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start new episodes where ``mask`` is True (everywhere if None)."""
+        w, lid, ep = self.world, self.world.lidar, self.world.episode
+        ox, oy = self.origin
+        kernels.reset_kernel(
+            self._all if mask is None else np.ascontiguousarray(mask, dtype=bool),
+            self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
+            self.clear_field, ox, oy, self.res, 1.0 / self.res,
+            self.start_cands, self.goal_cands, self.disc_cands,
+            ep.min_goal_distance, ep.spawn_clearance, ep.goal_tolerance, w.robot.collision_radius,
+            self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
+            self.disc_speed, self.disc_kind, self.disc_radius, self.disc_wp, self.disc_wp_count,
+            self.disc_speed_lo, self.disc_speed_hi, self.disc_appear_lo, self.disc_appear_hi,
+            self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
+            self.ranges, self.clearance, self.goal_dist, self.heading_err,
+        )  # fmt: skip
+        if mask is None:
+            self.collided[:] = False
+            self.reached[:] = False
+            self.truncated[:] = False
+        else:
+            self.collided[mask] = False
+            self.reached[mask] = False
+            self.truncated[mask] = False
+
+    def step(self, cmd: np.ndarray) -> None:
+        """Apply ``cmd[i] = (v, w)`` (m/s, rad/s; clipped to the robot's limits) for one period.
+
+        Afterwards ``collided``, ``reached`` and ``truncated`` tell how each episode stands; the
+        caller decides when to :meth:`reset`. Stepping a finished episode keeps simulating it.
+        """
+        r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
+        ox, oy = self.origin
+        kernels.step_kernel(
+            np.ascontiguousarray(cmd, dtype=np.float64),
+            self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
+            self.clear_field, ox, oy, self.res, 1.0 / self.res,
+            r.v_max, r.w_max, self._dv, self._dw, ep.dt, r.collision_radius, ep.goal_tolerance,
+            ep.max_steps,
+            self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
+            self.disc_speed, self.disc_kind, self.disc_radius, self.disc_wp, self.disc_wp_count,
+            self.disc_turn_std,
+            self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
+            self.ranges, self.clearance, self.goal_dist, self.heading_err,
+            self.collided, self.reached, self.truncated,
+        )  # fmt: skip
+
+    def scan(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        theta: np.ndarray,
+        discs: np.ndarray | None = None,
+        beam_offsets: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Noise-free ranges from arbitrary poses (no range_min clip, misses give range_max).
+
+        Args:
+            x, y, theta: pose arrays of equal length.
+            discs: optional ``(M, 3)`` array of ``(x, y, radius)`` fixed discs to include.
+            beam_offsets: beam angles relative to theta; defaults to the scenario's lidar.
+        """
+        return scan(self.world, x, y, theta, discs, beam_offsets)
+
+
+def scan(
+    world: WorldSpec,
+    x: np.ndarray | Sequence[float],
+    y: np.ndarray | Sequence[float],
+    theta: np.ndarray | Sequence[float],
+    discs: np.ndarray | None = None,
+    beam_offsets: np.ndarray | None = None,
+) -> np.ndarray:
+    """Noise-free lidar ranges of ``world`` from arbitrary poses; see :meth:`BatchSim.scan`."""
+    grid = world.grid.framed()
+    xs = np.ascontiguousarray(np.atleast_1d(x), dtype=np.float64)
+    ys = np.ascontiguousarray(np.atleast_1d(y), dtype=np.float64)
+    ths = np.ascontiguousarray(np.atleast_1d(theta), dtype=np.float64)
+    offsets = world.lidar.offsets if beam_offsets is None else np.asarray(beam_offsets, float)
+    d = np.zeros((0, 3)) if discs is None else np.asarray(discs, dtype=np.float64).reshape(-1, 3)
+    out = np.zeros((xs.shape[0], offsets.shape[0]))
+    work = np.zeros((xs.shape[0], 4, offsets.shape[0]))
+    act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
+    kernels.scan_kernel(
+        xs, ys, ths, grid.clearance, grid.origin[0], grid.origin[1], float(grid.resolution),
+        1.0 / grid.resolution, np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
+        np.cos(offsets), np.sin(offsets), world.lidar.range_max, work, act, out,
+    )  # fmt: skip
+    return out

@@ -1,0 +1,506 @@
+"""Compiled hot loop: kinematics, moving discs, collision and lidar for a batch of worlds.
+
+Everything here is numba ``njit`` with ``cache=True`` and works on flat NumPy arrays owned by
+:class:`deconav.sim.batch.BatchSim`; the outer loops are ``prange`` over environments, so Python
+runs once per batch step, not once per environment.
+
+Randomness uses one SplitMix64 stream per environment (``rng[i]``), so an environment's episode
+depends only on its own seed, never on thread scheduling or the batch size.
+
+Lidar beams march through the static map by sphere tracing on the clearance field (each step
+jumps by the distance to the nearest obstacle, less a cell for safety), then bisect to the
+boundary of the first occupied cell; moving discs are intersected analytically.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+# Disc motion kinds (DiscSpec.motion).
+BOUNCE, PATROL, WANDER = 0, 1, 2
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+_TWO_PI = 2.0 * math.pi
+_MISS = 1e30  # finite stand-in for "no hit": fast-math may assume there are no infinities
+# Fast-math without the no-inf/no-nan assumptions, so NaN and range checks stay exact.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+# ---------------------------------------------------------------------------------------------
+# Random numbers
+
+
+@njit(cache=True, inline="always")
+def _uniform(rng, i):
+    """Uniform [0, 1) from SplitMix64 stream ``i``."""
+    z = rng[i] + _GOLDEN
+    rng[i] = z
+    z = (z ^ (z >> _S30)) * _M1
+    z = (z ^ (z >> _S27)) * _M2
+    z = z ^ (z >> _S31)
+    return float(z >> _S11) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def _normal(rng, i):
+    u1 = 1.0 - _uniform(rng, i)  # (0, 1]
+    u2 = _uniform(rng, i)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+
+
+# ---------------------------------------------------------------------------------------------
+# Map queries
+
+
+@njit(cache=True, inline="always")
+def _clearance_at(clear, ox, oy, inv_res, x, y):
+    """Bilinear clearance (m) at a world point; 0 off the map."""
+    rows, cols = clear.shape
+    gx = (x - ox) * inv_res - 0.5
+    gy = (y - oy) * inv_res - 0.5
+    if gx < -0.5 or gy < -0.5 or gx > cols - 0.5 or gy > rows - 0.5:
+        return 0.0
+    c0 = min(max(int(math.floor(gx)), 0), cols - 2)
+    r0 = min(max(int(math.floor(gy)), 0), rows - 2)
+    fx = min(max(gx - c0, 0.0), 1.0)
+    fy = min(max(gy - r0, 0.0), 1.0)
+    a = clear[r0, c0] * (1.0 - fx) + clear[r0, c0 + 1] * fx
+    b = clear[r0 + 1, c0] * (1.0 - fx) + clear[r0 + 1, c0 + 1] * fx
+    return a * (1.0 - fy) + b * fy
+
+
+@njit(cache=True, inline="always")
+def _cell_clearance(clear, ox, oy, inv_res, x, y):
+    """Clearance of the cell holding (x, y); -1 off the map.
+
+    The clearance field has an occupied frame one cell wide (see :func:`padded_clearance`), so a
+    march that starts on the map stops at the frame and never needs this bounds check per step.
+    """
+    gx = (x - ox) * inv_res
+    gy = (y - oy) * inv_res
+    rows, cols = clear.shape
+    if gx < 0.0 or gy < 0.0 or gx >= cols or gy >= rows:
+        return -1.0
+    return clear[int(gy), int(gx)]
+
+
+@njit(cache=True, inline="always")
+def _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
+    """Ranges along unit directions ``(bc[b], bs[b])`` to the first occupied cell (or rmax).
+
+    Writes metres into ``t``; ``tf`` and ``act`` are scratch rows of the same length. All beams
+    march in lockstep: one march step is a dependent chain of loads (latency-bound), so stepping
+    many independent beams in one loop lets the CPU overlap them, about 3x faster than one by one.
+    """
+    n_beams = bc.shape[0]
+    d = _cell_clearance(clear, ox, oy, inv_res, x, y)
+    if d <= 0.0:
+        for b in range(n_beams):
+            t[b] = 0.0  # the sensor itself is inside an obstacle (or off the map)
+        return
+    # Cell units from here on: g = (x - ox) / res. Inside the occupied frame g >= 1, so int()
+    # truncation is floor, and a march that starts on the map ends on it: no bounds checks.
+    gx = (x - ox) * inv_res
+    gy = (y - oy) * inv_res
+    tmax = rmax * inv_res
+    # A point of a cell is at most half a diagonal from its centre, and the clearance of a centre
+    # overestimates the true boundary distance by at most 0.21 cells: a step of d - 1 is safe.
+    step = max(d * inv_res - 1.0, 0.5)
+    for b in range(n_beams):
+        tf[b] = 0.0
+        t[b] = step
+        act[b] = b
+    n_act = n_beams
+    while n_act > 0:
+        kept = 0
+        for k in range(n_act):
+            b = act[k]
+            tb = t[b]
+            if tb >= tmax:
+                # The last stretch may still hold a wall: check the end point itself.
+                t[b] = tmax
+                if clear[int(gy + tmax * bs[b]), int(gx + tmax * bc[b])] > 0.0:
+                    t[b] = -1.0  # no hit
+                continue
+            db = clear[int(gy + tb * bs[b]), int(gx + tb * bc[b])]
+            if db <= 0.0:
+                continue  # hit: the boundary lies in (tf, t]
+            tf[b] = tb
+            t[b] = tb + max(db * inv_res - 1.0, 0.5)
+            act[kept] = b
+            kept += 1
+        n_act = kept
+    for b in range(n_beams):
+        if t[b] < 0.0:
+            t[b] = rmax
+            continue
+        lo = tf[b]
+        hi = t[b]
+        for _ in range(3):  # bisect on occupancy to an eighth of the last step
+            mid = 0.5 * (lo + hi)
+            if clear[int(gy + mid * bs[b]), int(gx + mid * bc[b])] > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        t[b] = 0.5 * (lo + hi) * res
+
+
+@njit(cache=True, inline="always")
+def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
+    """Shorten ranges ``t`` where beams ``(bc, bs)`` from (x, y) hit the disc (cx, cy, r) first."""
+    fx = x - cx
+    fy = y - cy
+    cc = fx * fx + fy * fy - r * r
+    if cc <= 0.0:
+        for b in range(bc.shape[0]):
+            t[b] = 0.0  # the sensor is inside the disc
+        return
+    for b in range(bc.shape[0]):
+        p = fx * bc[b] + fy * bs[b]  # negative when the beam points toward the centre
+        disc = p * p - cc
+        if p < 0.0 and disc >= 0.0:
+            hit = -p - math.sqrt(disc)
+            if hit < t[b]:
+                t[b] = hit
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-environment pieces shared by step and reset
+
+
+@njit(cache=True, inline="always")
+def _sense(
+    i, pose, goal, clear, ox, oy, res, inv_res,
+    disc_pos, disc_active, disc_radius,
+    beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+    ranges, clearance, goal_dist, heading_err,
+):  # fmt: skip
+    x = pose[i, 0]
+    y = pose[i, 1]
+    th = pose[i, 2]
+    n_disc = disc_pos.shape[1]
+    cl = _clearance_at(clear, ox, oy, inv_res, x, y)
+    for m in range(n_disc):
+        if disc_active[i, m]:
+            dd = math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1]) - disc_radius[m]
+            if dd < cl:
+                cl = dd
+    clearance[i] = max(cl, 0.0)
+    dx = goal[i, 0] - x
+    dy = goal[i, 1] - y
+    goal_dist[i] = math.hypot(dx, dy)
+    heading_err[i] = _wrap(math.atan2(dy, dx) - th)
+    ct = math.cos(th)
+    st = math.sin(th)
+    bc = work[i, 0]
+    bs = work[i, 1]
+    t = work[i, 2]
+    for b in range(beam_cos.shape[0]):
+        bc[b] = ct * beam_cos[b] - st * beam_sin[b]
+        bs[b] = st * beam_cos[b] + ct * beam_sin[b]
+    _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
+    for m in range(n_disc):
+        if disc_active[i, m]:
+            _cast_disc_beams(x, y, bc, bs, disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m], t)
+    for b in range(beam_cos.shape[0]):
+        r = t[b]
+        if noise_std > 0.0 and r < range_max:
+            r += noise_std * _normal(rng, i)
+        if dropout > 0.0 and _uniform(rng, i) < dropout:
+            r = range_max  # no return, as a real scanner reports a dropped beam
+        ranges[i, b] = min(max(r, range_min), range_max)
+
+
+@njit(cache=True, inline="always")
+def _disc_clear(clear, ox, oy, inv_res, x, y, r):
+    return _clearance_at(clear, ox, oy, inv_res, x, y) >= r
+
+
+@njit(cache=True, inline="always")
+def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
+    """Move a disc at constant velocity; reflect off the static map (it never enters a wall)."""
+    x = disc_pos[i, m, 0]
+    y = disc_pos[i, m, 1]
+    nx = x + disc_vel[i, m, 0] * dt
+    ny = y + disc_vel[i, m, 1] * dt
+    if _disc_clear(clear, ox, oy, inv_res, nx, ny, r):
+        disc_pos[i, m, 0] = nx
+        disc_pos[i, m, 1] = ny
+        return
+    # Reflect about the wall normal, estimated from the clearance gradient at the new point.
+    h = res
+    gx = _clearance_at(clear, ox, oy, inv_res, nx + h, ny) - _clearance_at(
+        clear, ox, oy, inv_res, nx - h, ny
+    )
+    gy = _clearance_at(clear, ox, oy, inv_res, nx, ny + h) - _clearance_at(
+        clear, ox, oy, inv_res, nx, ny - h
+    )
+    norm = math.hypot(gx, gy)
+    vx = disc_vel[i, m, 0]
+    vy = disc_vel[i, m, 1]
+    if norm > 1e-12:
+        gx /= norm
+        gy /= norm
+        dot = vx * gx + vy * gy
+        if dot < 0.0:
+            vx -= 2.0 * dot * gx
+            vy -= 2.0 * dot * gy
+        else:  # grazing a corner: turn back
+            vx, vy = -vx, -vy
+    else:
+        vx, vy = -vx, -vy
+    disc_vel[i, m, 0] = vx
+    disc_vel[i, m, 1] = vy
+    nx = x + vx * dt
+    ny = y + vy * dt
+    if _disc_clear(clear, ox, oy, inv_res, nx, ny, r):
+        disc_pos[i, m, 0] = nx
+        disc_pos[i, m, 1] = ny
+
+
+@njit(cache=True, inline="always")
+def _sample_point(cands, rng, i, res):
+    """A uniform point inside a random candidate cell (cells are ``res`` wide)."""
+    k = int(_uniform(rng, i) * cands.shape[0])
+    if k >= cands.shape[0]:
+        k = cands.shape[0] - 1
+    return (
+        cands[k, 0] + (_uniform(rng, i) - 0.5) * res,
+        cands[k, 1] + (_uniform(rng, i) - 0.5) * res,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Batch kernels
+
+
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def step_kernel(
+    cmd, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, ox, oy, res, inv_res,
+    v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
+    disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
+    disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
+    beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
+    ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
+):  # fmt: skip
+    """Advance every environment by one control period and sense the new state.
+
+    ``cmd[i] = (v, w)`` in m/s and rad/s, already validated; it is clipped to the limits here.
+    """
+    n = pose.shape[0]
+    n_disc = disc_pos.shape[1]
+    for i in prange(n):
+        # Velocity command, clipped to limits and optional acceleration limits.
+        v = min(max(cmd[i, 0], 0.0), v_max)
+        w = min(max(cmd[i, 1], -w_max), w_max)
+        v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
+        w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
+        vel[i, 0] = v
+        vel[i, 1] = w
+        # Exact unicycle integration over the period (an arc, or a line when w = 0).
+        x = pose[i, 0]
+        y = pose[i, 1]
+        th = pose[i, 2]
+        if abs(w) > 1e-9:
+            th2 = th + w * dt
+            x += v / w * (math.sin(th2) - math.sin(th))
+            y -= v / w * (math.cos(th2) - math.cos(th))
+        else:
+            th2 = th
+            x += v * dt * math.cos(th)
+            y += v * dt * math.sin(th)
+        path_len[i] += math.hypot(x - pose[i, 0], y - pose[i, 1])
+        pose[i, 0] = x
+        pose[i, 1] = y
+        pose[i, 2] = _wrap(th2)
+        steps[i] += 1
+
+        # Moving and appearing obstacles.
+        for m in range(n_disc):
+            r = disc_radius[m]
+            if not disc_active[i, m]:
+                if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
+                    # Material is not dropped onto the robot: wait until it has moved away.
+                    if (
+                        math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1])
+                        > r + collision_radius + 0.3
+                    ):
+                        disc_active[i, m] = True
+                continue
+            kind = disc_kind[m]
+            if kind == PATROL:
+                k = disc_wp_idx[i, m]
+                tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
+                ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
+                dist = math.hypot(tx, ty)
+                hop = disc_speed[i, m] * dt
+                if dist <= hop:
+                    disc_pos[i, m, 0] = disc_wp[m, k, 0]
+                    disc_pos[i, m, 1] = disc_wp[m, k, 1]
+                    disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
+                elif dist > 0.0:
+                    disc_pos[i, m, 0] += tx / dist * hop
+                    disc_pos[i, m, 1] += ty / dist * hop
+                    disc_vel[i, m, 0] = tx / dist * disc_speed[i, m]
+                    disc_vel[i, m, 1] = ty / dist * disc_speed[i, m]
+            elif kind == BOUNCE or kind == WANDER:
+                if kind == WANDER:
+                    vx = disc_vel[i, m, 0]
+                    vy = disc_vel[i, m, 1]
+                    ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
+                    sp = disc_speed[i, m]
+                    disc_vel[i, m, 0] = sp * math.cos(ang)
+                    disc_vel[i, m, 1] = sp * math.sin(ang)
+                _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
+
+        _sense(
+            i, pose, goal, clear, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+            ranges, clearance, goal_dist, heading_err,
+        )  # fmt: skip
+        if clearance[i] < min_clear[i]:
+            min_clear[i] = clearance[i]
+        collided[i] = clearance[i] < collision_radius
+        reached[i] = (not collided[i]) and goal_dist[i] < goal_tol
+        truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
+
+
+@njit(cache=True, parallel=True)
+def reset_kernel(
+    mask, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, ox, oy, res, inv_res,
+    start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
+    collision_radius,
+    disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
+    disc_kind, disc_radius, disc_wp, disc_wp_count, disc_speed_lo, disc_speed_hi,
+    disc_appear_lo, disc_appear_hi,
+    beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
+    ranges, clearance, goal_dist, heading_err,
+):  # fmt: skip
+    """Start a new episode in every environment where ``mask`` is set, then sense it.
+
+    Order: moving obstacles first, then a start clear of them, then a goal at least
+    ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
+    candidates were prepared by :class:`BatchSim`), so every episode can be solved.
+    """
+    n = pose.shape[0]
+    n_disc = disc_pos.shape[1]
+    for i in prange(n):
+        if not mask[i]:
+            continue
+        for m in range(n_disc):
+            r = disc_radius[m]
+            sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
+            disc_speed[i, m] = sp
+            if disc_kind[m] == PATROL:
+                k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
+                k2 = (k + 1) % disc_wp_count[m]
+                f = _uniform(rng, i)
+                disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
+                disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
+                disc_wp_idx[i, m] = k2
+                disc_vel[i, m, 0] = 0.0
+                disc_vel[i, m, 1] = 0.0
+            else:
+                px, py = disc_cands[0, 0], disc_cands[0, 1]
+                for _ in range(100):
+                    px, py = _sample_point(disc_cands, rng, i, res)
+                    if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
+                        break
+                disc_pos[i, m, 0] = px
+                disc_pos[i, m, 1] = py
+                ang = _TWO_PI * _uniform(rng, i)
+                disc_vel[i, m, 0] = sp * math.cos(ang)
+                disc_vel[i, m, 1] = sp * math.sin(ang)
+            if disc_appear_lo[m] >= 0:
+                span = disc_appear_hi[m] - disc_appear_lo[m] + 1
+                disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
+                disc_active[i, m] = False
+            else:
+                disc_appear[i, m] = -1
+                disc_active[i, m] = True
+
+        # Start: clear of the static map (by construction) and of every present disc.
+        sx, sy = _sample_point(start_cands, rng, i, res)
+        for _ in range(1000):
+            sx, sy = _sample_point(start_cands, rng, i, res)
+            ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
+            for m in range(n_disc):
+                if disc_active[i, m]:
+                    gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
+                    if gap < disc_radius[m] + spawn_clearance + 0.2:
+                        ok = False
+            if ok:
+                break
+        gx, gy = sx, sy
+        best = -1.0
+        for _ in range(1000):
+            cx, cy = _sample_point(goal_cands, rng, i, res)
+            if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
+                continue
+            dd = math.hypot(cx - sx, cy - sy)
+            if dd > best:
+                best = dd
+                gx, gy = cx, cy
+            if dd >= min_goal_dist:
+                break
+        goal[i, 0] = gx
+        goal[i, 1] = gy
+        pose[i, 0] = sx
+        pose[i, 1] = sy
+        pose[i, 2] = _TWO_PI * _uniform(rng, i) - math.pi
+        vel[i, 0] = 0.0
+        vel[i, 1] = 0.0
+        steps[i] = 0
+        path_len[i] = 0.0
+        # Appearing material never lands on the goal (the episode must stay solvable).
+        for m in range(n_disc):
+            if disc_appear[i, m] >= 0:
+                for _ in range(100):
+                    gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
+                    if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
+                        break
+                    px, py = _sample_point(disc_cands, rng, i, res)
+                    disc_pos[i, m, 0] = px
+                    disc_pos[i, m, 1] = py
+
+        _sense(
+            i, pose, goal, clear, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+            ranges, clearance, goal_dist, heading_err,
+        )  # fmt: skip
+        min_clear[i] = clearance[i]
+
+
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def scan_kernel(
+    xs, ys, thetas, clear, ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max,
+    work, act, out,
+):  # fmt: skip
+    """Noise-free scans from arbitrary poses against the static map and fixed discs (for tests,
+    planners and rendering). ``work`` is ``(len(xs), 4, beams)`` scratch, ``act`` ``(len(xs),
+    beams)``."""
+    for i in prange(xs.shape[0]):
+        ct = math.cos(thetas[i])
+        st = math.sin(thetas[i])
+        bc = work[i, 0]
+        bs = work[i, 1]
+        for b in range(beam_cos.shape[0]):
+            bc[b] = ct * beam_cos[b] - st * beam_sin[b]
+            bs[b] = st * beam_cos[b] + ct * beam_sin[b]
+        t = out[i]
+        _cast_static(clear, ox, oy, res, inv_res, xs[i], ys[i], bc, bs, range_max, t, work[i, 3], act[i])
+        for m in range(disc_xy.shape[0]):
+            _cast_disc_beams(xs[i], ys[i], bc, bs, disc_xy[m, 0], disc_xy[m, 1], disc_r[m], t)
