@@ -277,7 +277,8 @@ def _read_gray(image_path: Path, yaml_path: Path) -> np.ndarray:
             gray = np.asarray(img.convert("L"), dtype=np.float64)
     except FileNotFoundError:
         raise ConfigError(yaml_path, "image", f"image file {image_path} not found") from None
-    except (UnidentifiedImageError, OSError, SyntaxError) as exc:
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError, EOFError) as exc:
+        # Pillow reports corrupt headers and truncated data with any of these.
         raise ConfigError(
             yaml_path, "image", f"cannot read image {image_path}: {exc.__class__.__name__}: {exc}"
         ) from None

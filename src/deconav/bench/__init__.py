@@ -1,0 +1,1 @@
+"""Speed measurements behind ``deconav bench``: medians of repeated runs, peers in the same run."""

@@ -1,0 +1,231 @@
+"""Observations, actions and rewards over a :class:`~deconav.sim.BatchSim`, for N environments.
+
+Shared by the single :class:`~deconav.envs.nav_env.DecoNavEnv` and the batched
+:class:`~deconav.envs.vector_env.DecoNavVectorEnv`, so both give identical numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from deconav.envs.reward import RewardConfig, base_reward, potential_terms, reward_config
+from deconav.envs.scenario import Scenario, load_scenario
+from deconav.errors import ConfigError
+from deconav.sim import BatchSim
+
+#: Outcome codes in ``info["outcome"]``.
+RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
+
+
+@dataclass
+class EnvConfig:
+    """How the agent sees and drives the robot."""
+
+    action_type: str = "discrete"
+    """``discrete``: ``Discrete(len(linear) * len(angular))``, index = i_v * len(angular) + i_w;
+    ``continuous``: ``Box(-1, 1, (2,))`` mapped to v = (a0 + 1) / 2 * v_max, w = a1 * w_max."""
+    linear_levels: Sequence[float] = (0.0, 0.11, 0.22)
+    """Discrete linear velocities (m/s)."""
+    angular_levels: Sequence[float] = (-1.5, -0.75, 0.0, 0.75, 1.5)
+    """Discrete angular velocities (rad/s)."""
+    frame_stack: int = 1
+    """Observation = the last k frames, oldest first (1 = no stacking)."""
+    beams: int | None = None
+    """Override the scenario's lidar beam count."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward terms; see :mod:`deconav.envs.reward`."""
+
+
+def env_config(
+    scenario: Scenario, overrides: Mapping[str, Any] | None = None, reward: Any = None
+) -> EnvConfig:
+    """The scenario's settings with ``overrides`` (keyword arguments of the env) applied."""
+    values = dict(overrides or {})
+    unknown = set(values) - set(EnvConfig.__dataclass_fields__)
+    if unknown:
+        raise ConfigError(None, sorted(unknown)[0], "unknown environment option")
+    rcfg = reward_config(reward if reward is not None else scenario.reward, scenario.source)
+    values.pop("reward", None)
+    cfg = EnvConfig(reward=rcfg, **values)
+    if cfg.action_type not in ("discrete", "continuous"):
+        raise ConfigError(None, "action_type", "use 'discrete' or 'continuous'")
+    if cfg.frame_stack < 1:
+        raise ConfigError(None, "frame_stack", "must be at least 1")
+    return cfg
+
+
+class NavCore:
+    """N navigation tasks on one scenario: the parts of an env that are not Gymnasium plumbing.
+
+    Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
+    ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
+    w / w_max, previous commanded v / v_max, previous commanded w / w_max]``.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario,
+        num_envs: int,
+        seed: int | None = None,
+        reward: Any = None,
+        **options: Any,
+    ):
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.config = cfg = env_config(self.scenario, options, reward)
+        world = self.scenario.world
+        if cfg.beams is not None:
+            world = _with_beams(world, cfg.beams)
+        self.world = world
+        self.sim = BatchSim(world, num_envs, seed)
+        self.num_envs = num_envs
+        robot = world.robot
+        self.v_max, self.w_max = robot.v_max, robot.w_max
+        self.frame_dim = world.lidar.beams + 6
+        self.obs_dim = self.frame_dim * cfg.frame_stack
+        x0, x1, y0, y1 = world.grid.extent
+        self.goal_scale = math.hypot(x1 - x0, y1 - y0)
+
+        if cfg.action_type == "discrete":
+            lv = np.asarray(cfg.linear_levels, dtype=np.float64)
+            av = np.asarray(cfg.angular_levels, dtype=np.float64)
+            self.action_table = np.stack(np.meshgrid(lv, av, indexing="ij"), -1).reshape(-1, 2)
+            self.single_action_space: spaces.Space = spaces.Discrete(len(self.action_table))
+        else:
+            self.action_table = None
+            self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        low = np.zeros(self.frame_dim, dtype=np.float32)
+        low[-5] = low[-3] = low[-1] = -1.0
+        high = np.ones(self.frame_dim, dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            np.tile(low, cfg.frame_stack), np.tile(high, cfg.frame_stack), dtype=np.float32
+        )
+
+        n = num_envs
+        self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
+        self.prev_cmd = np.zeros((n, 2))
+        self.phi = np.zeros((n, 3))  # potentials of the current state, by term
+        self.ep_return = np.zeros(n)
+        self.ep_length = np.zeros(n, dtype=np.int64)
+
+    # -- actions -------------------------------------------------------------------------------
+
+    def commands(self, actions: Any) -> np.ndarray:
+        """Velocity commands ``(N, 2)`` from a batch of actions; out-of-range values are clipped."""
+        a = np.asarray(actions)
+        if self.action_table is not None:
+            if a.shape != (self.num_envs,) and a.size == self.num_envs:
+                a = a.reshape(self.num_envs)
+            if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
+                if a.dtype.kind == "f" and np.isnan(a).any():
+                    raise ValueError("action contains NaN; expected action indices")
+                a = a.astype(np.int64)
+            if ((a < 0) | (a >= len(self.action_table))).any():
+                raise ValueError(f"discrete action out of range 0..{len(self.action_table) - 1}")
+            return self.action_table[a]
+        a = np.asarray(a, dtype=np.float64).reshape(self.num_envs, 2)
+        if not np.isfinite(a).all():
+            raise ValueError("action contains NaN or inf; expected values in [-1, 1]")
+        a = np.clip(a, -1.0, 1.0)
+        return np.stack([(a[:, 0] + 1.0) * 0.5 * self.v_max, a[:, 1] * self.w_max], axis=1)
+
+    # -- observations --------------------------------------------------------------------------
+
+    def _frame(self, rows: np.ndarray | slice) -> np.ndarray:
+        sim = self.sim
+        return np.concatenate(
+            [
+                sim.ranges[rows] * np.float32(1.0 / self.world.lidar.range_max),
+                np.minimum(sim.goal_dist[rows] / self.goal_scale, 1.0)[:, None],
+                (sim.heading_err[rows] / math.pi)[:, None],
+                (sim.vel[rows] / (self.v_max, self.w_max)),
+                np.clip(self.prev_cmd[rows] / (self.v_max, self.w_max), -1.0, 1.0),
+            ],
+            axis=1,
+            dtype=np.float32,
+        )
+
+    def _push_frame(self) -> None:
+        f = self.frame_dim
+        if self.config.frame_stack > 1:
+            self.obs[:, :-f] = self.obs[:, f:]
+        self.obs[:, -f:] = self._frame(slice(None))
+
+    def _fill_frames(self, rows: np.ndarray) -> None:
+        self.obs[rows] = np.tile(self._frame(rows), self.config.frame_stack)
+
+    # -- episodes ------------------------------------------------------------------------------
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """New episodes where ``mask`` (all if None); their observations are refreshed."""
+        self.sim.reset(mask)
+        rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        self.prev_cmd[rows] = 0.0
+        self.ep_return[rows] = 0.0
+        self.ep_length[rows] = 0
+        self.phi[rows] = self._potentials(rows)
+        self._fill_frames(rows)
+
+    def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
+        s = self.sim
+        terms = potential_terms(
+            self.config.reward, s.goal_dist[rows], s.heading_err[rows], s.clearance[rows]
+        )
+        return np.stack(terms, axis=-1)
+
+    def step(self, actions: Any) -> dict[str, np.ndarray]:
+        """Advance all environments (no reset). Returns reward, terminated, truncated, terms."""
+        cmd = self.commands(actions)
+        sim = self.sim
+        sim.step(cmd)
+        self.prev_cmd[:] = cmd
+        cfg = self.config.reward
+        terminated = sim.collided | sim.reached
+        truncated = sim.truncated
+        base = base_reward(cfg, sim.reached, sim.collided)
+        phi_next = self._potentials(slice(None))
+        if cfg.terminal_potential_zero:
+            phi_next[terminated] = 0.0
+        shaping = cfg.gamma * phi_next - self.phi
+        self.phi = phi_next
+        reward = base + shaping.sum(axis=1)
+        self.ep_return += reward
+        self.ep_length += 1
+        self._push_frame()
+        outcome = np.where(
+            sim.collided, COLLISION, np.where(sim.reached, SUCCESS, np.where(truncated, TIMEOUT, 0))
+        )
+        return {
+            "reward": reward,
+            "terminated": terminated.copy(),
+            "truncated": truncated.copy(),
+            "reward_base": base,
+            "reward_progress": shaping[:, 0],
+            "reward_heading": shaping[:, 1],
+            "reward_clearance": shaping[:, 2],
+            "outcome": outcome,
+        }
+
+    def episode_stats(self, rows: np.ndarray, outcome: np.ndarray) -> dict[str, np.ndarray]:
+        """Summary of the episodes ending in ``rows`` (call before resetting them)."""
+        s = self.sim
+        return {
+            "r": self.ep_return[rows].copy(),
+            "l": self.ep_length[rows].copy(),
+            "outcome": outcome[rows].copy(),
+            "path_length": s.path_len[rows].copy(),
+            "min_clearance": s.min_clear[rows].copy(),
+        }
+
+
+def _with_beams(world, beams: int):
+    import dataclasses
+
+    if beams < 1:
+        raise ConfigError(None, "beams", "must be at least 1")
+    return dataclasses.replace(world, lidar=dataclasses.replace(world.lidar, beams=int(beams)))

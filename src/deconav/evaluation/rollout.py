@@ -1,0 +1,86 @@
+"""Drive one controller through one episode of a single environment, optionally recording it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+from deconav.envs.nav_env import DecoNavEnv
+from deconav.errors import DecoNavError
+from deconav.planners.base import Controller
+from deconav.planners.reactive import GoalSeeker
+
+OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
+CONTROLLERS = {"goal-seeker": GoalSeeker}
+
+
+def make_controller(name: str, env: DecoNavEnv) -> Controller:
+    """A controller by name for ``env``; more kinds arrive with the planners and policies."""
+    if name in CONTROLLERS:
+        return CONTROLLERS[name](env.core)
+    raise DecoNavError(f"{name}: unknown controller; available: {', '.join(sorted(CONTROLLERS))}")
+
+
+@dataclass
+class EpisodeResult:
+    """What happened in one episode."""
+
+    outcome: str
+    steps: int
+    episode_return: float
+    path_length: float
+    min_clearance: float
+    trail: np.ndarray = field(repr=False)
+    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+
+
+def run_episode(
+    env: DecoNavEnv, controller: Controller, seed: int | None = None, record: bool = False
+) -> EpisodeResult:
+    """Run ``controller`` in ``env`` from ``reset(seed=seed)`` to the end of the episode."""
+    obs, info = env.reset(seed=seed)
+    controller.reset(info)
+    frames = [env.render()] if record else []
+    total = 0.0
+    min_clear = info["clearance"]
+    while True:
+        obs, reward, terminated, truncated, info = env.step(controller.act(obs, info))
+        total += reward
+        min_clear = min(min_clear, info["clearance"])
+        if record:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    return EpisodeResult(
+        outcome=OUTCOME_NAMES[info["outcome"]],
+        steps=info["steps"],
+        episode_return=total,
+        path_length=info["path_length"],
+        min_clearance=min_clear,
+        trail=np.asarray(env.unwrapped._trail),
+        frames=frames,
+    )
+
+
+def render_episode(
+    scenario: str, controller: str, out: str | Path, seed: int = 0, **env_options: Any
+) -> EpisodeResult:
+    """Run one episode and write it as a GIF (every step) or PNG (the final picture)."""
+    from deconav.envs.render import save_frames
+
+    out = Path(out)
+    if out.suffix.lower() not in (".gif", ".png"):
+        raise DecoNavError(f"{out}: --out must end in .gif or .png")
+    env = DecoNavEnv(scenario, render_mode="rgb_array", **env_options)
+    ctrl = make_controller(controller, env)
+    if out.suffix.lower() == ".png":
+        result = run_episode(env, ctrl, seed=seed)
+        result.frames = [env.render()]
+    else:
+        result = run_episode(env, ctrl, seed=seed, record=True)
+    save_frames(result.frames, out)
+    return result

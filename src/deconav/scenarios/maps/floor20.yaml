@@ -1,0 +1,9 @@
+image: floor20.pgm
+resolution: 0.05
+origin:
+- -10.2
+- -10.2
+- 0.0
+negate: 0
+occupied_thresh: 0.65
+free_thresh: 0.196

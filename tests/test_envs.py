@@ -1,0 +1,152 @@
+"""The Gymnasium contract: env checkers, spaces, seeding, same-step autoreset, frame stacking."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import deconav.envs  # noqa: F401  (registers the ids)
+from deconav.envs import DecoNavEnv, DecoNavVectorEnv, builtin_names
+
+SCENARIOS = builtin_names()
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("action_type", ["discrete", "continuous"])
+def test_gymnasium_and_sb3_checkers(scenario, action_type):
+    env = gym.make(f"deconav/{scenario}-v0", action_type=action_type).unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the checkers warn about contract violations
+        check_env(env, skip_render_check=True)
+        sb3_check_env(env, warn=True)
+
+
+def test_spaces_match_design():
+    env = DecoNavEnv("env1-static")
+    assert env.action_space == gym.spaces.Discrete(15)
+    assert env.observation_space.shape == (24 + 6,)
+    env = DecoNavEnv("env1-static", action_type="continuous", beams=360, frame_stack=3)
+    assert env.action_space.shape == (2,)
+    assert env.observation_space.shape == (3 * 366,)
+
+
+def test_observation_content():
+    env = DecoNavEnv("env2-static")
+    obs, info = env.reset(seed=5)
+    sim = env.core.sim
+    assert obs in env.observation_space
+    np.testing.assert_allclose(obs[:24], sim.ranges[0] / 3.5, rtol=1e-6)
+    assert obs[24] == pytest.approx(min(info["goal_distance"] / env.core.goal_scale, 1.0))
+    assert obs[25] == pytest.approx(sim.heading_err[0] / np.pi)
+    assert np.all(obs[26:] == 0.0)  # standing still, no previous command
+    obs, *_ = env.step(12)  # (0.22, 0)
+    np.testing.assert_allclose(obs[26:], [1.0, 0.0, 1.0, 0.0])
+
+
+def test_frame_stack_shifts_oldest_first():
+    env = DecoNavEnv("env1-static", frame_stack=3)
+    obs0, _ = env.reset(seed=0)
+    f = env.core.frame_dim
+    assert np.array_equal(obs0[:f], obs0[f : 2 * f])
+    obs1, *_ = env.step(12)
+    assert np.array_equal(obs1[: 2 * f], obs0[f:])
+    assert not np.array_equal(obs1[2 * f :], obs0[2 * f :])
+
+
+def test_seeding_reproduces_episodes():
+    a, b = DecoNavEnv("env2-dynamic"), DecoNavEnv("env2-dynamic")
+    oa, _ = a.reset(seed=42)
+    ob, _ = b.reset(seed=42)
+    assert np.array_equal(oa, ob)
+    rng = np.random.default_rng(0)
+    for act in rng.integers(0, 15, 50):
+        ra = a.step(int(act))
+        rb = b.step(int(act))
+        assert np.array_equal(ra[0], rb[0]) and ra[1] == rb[1]
+        if ra[2] or ra[3]:
+            break
+    oc, _ = b.reset(seed=43)
+    assert not np.array_equal(oa, oc)
+
+
+def test_vector_env_matches_single_envs():
+    n = 4
+    vec = DecoNavVectorEnv("env1-dynamic", num_envs=n)
+    obs, _ = vec.reset(seed=10)
+    singles = [DecoNavEnv("env1-dynamic") for _ in range(n)]
+    for i, env in enumerate(singles):
+        o, _ = env.reset(seed=10 + i)
+        assert np.array_equal(o, obs[i])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        acts = rng.integers(0, 15, n)
+        obs, rew, term, trunc, info = vec.step(acts)
+        for i, env in enumerate(singles):
+            if env._needs_reset:
+                continue
+            o, r, te, tr, _ = env.step(int(acts[i]))
+            assert r == pytest.approx(rew[i])
+            assert (te, tr) == (term[i], trunc[i])
+            if te or tr:
+                assert np.array_equal(o, info["final_obs"][i])
+            else:
+                assert np.array_equal(o, obs[i])
+
+
+def test_same_step_autoreset_and_episode_stats():
+    vec = DecoNavVectorEnv("env1-static", num_envs=8, seed=0)
+    vec.reset(seed=0)
+    ended = 0
+    for _ in range(100):
+        obs, rew, term, trunc, info = vec.step(np.full(8, 12))  # drive straight: mostly collisions
+        done = term | trunc
+        if done.any():
+            assert np.array_equal(info["_final_obs"], done)
+            assert np.array_equal(info["_episode"], done)
+            ep = info["episode"]
+            assert set(ep["outcome"][done]) <= {1, 2, 3}
+            assert np.all(ep["l"][done] >= 1)
+            assert np.all(vec.sim.steps[done] == 0)  # already reset in the same step
+            assert np.all(obs[done][:, -4:] == 0.0)  # new episode: standing, no command
+            ended += done.sum()
+    assert ended > 0
+    assert vec.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+
+
+def test_make_vec_entry_point():
+    envs = gym.make_vec("deconav/env2-dynamic-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, 30)
+    obs, *_ = envs.step(envs.action_space.sample())
+    assert obs in envs.observation_space
+
+
+def test_actions_nan_rejected_and_out_of_range_clipped():
+    env = DecoNavEnv("env1-static", action_type="continuous")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.nan, 0.0], dtype=np.float32))
+    env.step(np.array([5.0, -7.0], dtype=np.float32))
+    assert tuple(env.core.sim.vel[0]) == (0.22, -2.84)
+    denv = DecoNavEnv("env1-static")
+    denv.reset(seed=0)
+    with pytest.raises(ValueError, match="out of range"):
+        denv.step(15)
+
+
+def test_step_before_reset_is_an_error():
+    with pytest.raises(RuntimeError, match="reset"):
+        DecoNavEnv("env1-static").step(0)
+
+
+def test_render_rgb_array():
+    env = DecoNavEnv("env2-dynamic", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.std() > 10  # not a blank picture

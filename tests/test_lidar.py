@@ -1,0 +1,353 @@
+"""Lidar ray casts against analytic answers (walls, boxes, discs), and the simulator's sensor model.
+
+Static ranges must match the exact geometry within one grid cell; disc ranges are analytic in the
+simulator, so they must match to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from deconav.sim import BatchSim, DiscSpec, LidarSpec, WorldSpec, rasterize, scan
+
+RES = 0.025
+ROOM_HALF = 2.0  # inner faces of the room walls at +-2 m
+
+
+def room_shapes(half=ROOM_HALF, t=0.1):
+    side = 2 * (half + t)
+    return [
+        {"type": "rectangle", "center": [0.0, half + t / 2], "size": [side, t]},
+        {"type": "rectangle", "center": [0.0, -half - t / 2], "size": [side, t]},
+        {"type": "rectangle", "center": [half + t / 2, 0.0], "size": [t, side]},
+        {"type": "rectangle", "center": [-half - t / 2, 0.0], "size": [t, side]},
+    ]
+
+
+@pytest.fixture(scope="module")
+def room_grid():
+    b = ROOM_HALF + 0.1
+    return rasterize((-b, -b, b, b), RES, room_shapes())
+
+
+@pytest.fixture(scope="module")
+def room(room_grid):
+    return WorldSpec(room_grid, lidar=LidarSpec(beams=36, range_min=0.12, range_max=3.5))
+
+
+@pytest.fixture(scope="module")
+def wall_grid():
+    # One straight wall whose face is the line x = 2.0 (on a cell boundary), |y| <= 4.
+    shape = {"type": "rectangle", "center": [2.25, 0.0], "size": [0.5, 8.0]}
+    return rasterize((-2.0, -4.0, 2.5, 4.0), RES, [shape])
+
+
+@pytest.fixture(scope="module")
+def empty():
+    grid = rasterize((-6.0, -6.0, 6.0, 6.0), RES, [])
+    return WorldSpec(grid, lidar=LidarSpec(range_max=3.5))
+
+
+# --------------------------------------------------------------------------------------------
+# Analytic truth
+
+
+def box_range(x, y, ang, half=ROOM_HALF):
+    """Distance from (x, y) inside the square [-half, half]^2 to its boundary along ``ang``."""
+    c, s = np.cos(ang), np.sin(ang)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (half - x) / c, np.where(c < 0, (-half - x) / c, np.inf))
+        ty = np.where(s > 0, (half - y) / s, np.where(s < 0, (-half - y) / s, np.inf))
+    return np.minimum(tx, ty)
+
+
+def disc_range(x, y, ang, cx, cy, r):
+    """First intersection of the ray with the disc, inf if it misses (sensor outside the disc)."""
+    dx, dy = np.cos(ang), np.sin(ang)
+    fx, fy = x - cx, y - cy
+    b = fx * dx + fy * dy
+    c = fx * fx + fy * fy - r * r
+    disc = b * b - c
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    return np.where((disc >= 0) & (t >= 0), t, np.inf)
+
+
+def one_beam(world, x, y, ang, discs=None):
+    """Ranges of single beams at world angles ``ang`` (the pose's heading is arbitrary)."""
+    x, y, ang = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, float)) for v in (x, y, ang)))
+    heading = np.full(x.shape, 0.7)  # beam offset = world angle - heading
+    out = np.empty(x.shape)
+    for k in range(x.size):
+        out[k] = scan(world, [x[k]], [y[k]], [heading[k]], discs, np.array([ang[k] - 0.7]))[0, 0]
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Static map
+
+
+@pytest.mark.parametrize("d", [2.0, 1.7, 0.45])
+@pytest.mark.parametrize("deg", [0.0, 10.0, -25.0, 40.0, -55.0, 60.0])
+def test_wall_at_angle(wall_grid, d, deg):
+    world = WorldSpec(wall_grid, lidar=LidarSpec(range_max=6.0))
+    a = math.radians(deg)
+    for y0 in (-0.3, 0.0, 0.29):  # the hit point stays on the wall, |y| < 4
+        assert abs(y0 + d * math.tan(a)) < 3.9
+        r = one_beam(world, 2.0 - d, y0, a)[0]
+        assert r == pytest.approx(d / math.cos(a), abs=RES)
+
+
+def test_wall_head_on_from_many_headings(wall_grid):
+    """Beam 0 points along the heading; others rotate counter-clockwise from it."""
+    world = WorldSpec(wall_grid, lidar=LidarSpec(beams=8, range_max=6.0))
+    r = scan(world, [0.5], [0.0], [0.0])[0]
+    assert r[0] == pytest.approx(1.5, abs=RES)  # ahead
+    assert r[1] == pytest.approx(1.5 * math.sqrt(2), abs=RES)  # 45 deg left
+    assert r[7] == pytest.approx(1.5 * math.sqrt(2), abs=RES)  # 45 deg right
+    assert r[2] == pytest.approx(4.0, abs=RES)  # straight left: the top edge of the map
+    # Turn the robot by +90 deg: the wall is now on its right, beam 6 (270 deg).
+    r90 = scan(world, [0.5], [0.0], [math.pi / 2])[0]
+    assert r90[6] == pytest.approx(1.5, abs=RES)
+    assert r90[0] == pytest.approx(4.0, abs=RES)
+
+
+def test_range_max_boundary(wall_grid):
+    world = WorldSpec(wall_grid, lidar=LidarSpec(range_max=3.5))
+    assert one_beam(world, 2.0 - 3.45, 0.0, 0.0)[0] == pytest.approx(3.45, abs=RES)
+    assert one_beam(world, 2.0 - 3.6, 0.0, 0.0)[0] == 3.5  # wall beyond range: a miss
+    assert one_beam(world, 2.0 - 3.5 - 2 * RES, 0.0, 0.0)[0] == 3.5
+
+
+def test_room_random_poses_match_ray_box(room):
+    rng = np.random.default_rng(1)
+    n = 300
+    x = rng.uniform(-1.9, 1.9, n)
+    y = rng.uniform(-1.9, 1.9, n)
+    th = rng.uniform(-math.pi, math.pi, n)
+    ranges = scan(room, x, y, th)  # the scenario's 36 beams
+    assert ranges.shape == (n, 36)
+    ang = th[:, None] + np.arange(36)[None, :] * (2 * math.pi / 36)
+    truth = np.minimum(box_range(x[:, None], y[:, None], ang), 3.5)
+    err = ranges - truth
+    assert np.abs(err).max() <= RES, f"worst beam off by {np.abs(err).max():.4f} m"
+    assert np.all(ranges[truth >= 3.5] == 3.5)
+
+
+def test_empty_map_misses_return_range_max_exactly(empty):
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-2.0, 2.0, 50)
+    y = rng.uniform(-2.0, 2.0, 50)
+    th = rng.uniform(-math.pi, math.pi, 50)
+    r = scan(empty, x, y, th, beam_offsets=np.linspace(0, 2 * math.pi, 90, endpoint=False))
+    assert np.all(r == 3.5)
+
+
+def test_pose_inside_clutter_returns_zero(room):
+    # Inside the right wall, on the frame just off the map, and far off the map.
+    for x, y in [(2.05, 0.3), (2.09, -2.09), (2.11, 0.0), (10.0, 10.0)]:
+        assert np.all(scan(room, [x], [y], [0.3]) == 0.0), (x, y)
+    # Inside a disc.
+    discs = np.array([[0.5, 0.5, 0.3]])
+    assert np.all(scan(room, [0.6], [0.4], [1.0], discs=discs) == 0.0)
+    # Just outside both: positive ranges.
+    assert np.all(scan(room, [1.95], [0.3], [0.3]) > 0.0)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="src bug: beams tunnel through one-cell-wide diagonal walls (march min step 0.5 cell)",
+)
+def test_thin_diagonal_wall_stops_every_beam():
+    u = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])
+    nrm = np.array([-u[1], u[0]])
+    wall = {"type": "segment", "start": list(-2.5 * u), "end": list(2.5 * u), "thickness": 0.001}
+    world = WorldSpec(rasterize((-3, -3, 3, 3), RES, [wall]), lidar=LidarSpec(range_max=5.0))
+    rng = np.random.default_rng(3)
+    n = 2000
+    along = rng.uniform(-1.5, 1.5, n)
+    off = rng.uniform(0.1, 1.0, n)
+    p = along[:, None] * u - off[:, None] * nrm
+    ang = math.atan2(nrm[1], nrm[0]) + rng.uniform(-0.5, 0.5, n)
+    r = scan(world, p[:, 0], p[:, 1], ang, beam_offsets=np.array([0.0]))[:, 0]
+    truth = off / (np.cos(ang) * nrm[0] + np.sin(ang) * nrm[1])  # distance to the centre line
+    assert np.abs(r - truth).max() <= 2 * RES
+
+
+# --------------------------------------------------------------------------------------------
+# Discs (analytic in the simulator)
+
+
+def test_disc_head_on(empty):
+    discs = np.array([[2.0, 0.0, 0.3]])
+    assert one_beam(empty, 0.0, 0.0, 0.0, discs)[0] == pytest.approx(1.7, abs=1e-9)
+    # From another side and heading.
+    discs = np.array([[-1.0, 1.5, 0.25]])
+    ang = math.atan2(1.5 - 0.2, -1.0 - 0.4)
+    d = math.hypot(1.5 - 0.2, -1.0 - 0.4)
+    assert one_beam(empty, 0.4, 0.2, ang, discs)[0] == pytest.approx(d - 0.25, abs=1e-9)
+
+
+@pytest.mark.parametrize("r", [0.15, 0.4])
+def test_disc_tangent_beams(empty, r):
+    for sign in (1.0, -1.0):
+        near = 2.0 - math.sqrt(r * r - (r - 1e-3) ** 2)
+        hit = one_beam(empty, 0.0, 0.0, 0.0, np.array([[2.0, sign * (r - 1e-3), r]]))[0]
+        assert hit == pytest.approx(near, abs=1e-9)
+        miss = one_beam(empty, 0.0, 0.0, 0.0, np.array([[2.0, sign * (r + 1e-3), r]]))[0]
+        assert miss == 3.5
+
+
+def test_disc_behind_or_out_of_range_misses(empty):
+    discs = np.array([[2.0, 0.0, 0.3]])
+    assert one_beam(empty, 0.0, 0.0, math.pi, discs)[0] == 3.5  # pointing away
+    assert one_beam(empty, 0.0, 0.0, math.pi / 2, discs)[0] == 3.5  # sideways
+    far = np.array([[3.9, 0.0, 0.3]])  # front face at 3.6 > range_max
+    assert one_beam(empty, 0.0, 0.0, 0.0, far)[0] == 3.5
+
+
+def test_random_discs_match_analytic(room):
+    rng = np.random.default_rng(4)
+    n = 200
+    x = rng.uniform(-1.8, 1.8, n)
+    y = rng.uniform(-1.8, 1.8, n)
+    th = rng.uniform(-math.pi, math.pi, n)
+    discs = np.array([[0.5, -0.4, 0.3], [-1.0, 1.0, 0.15], [1.2, 1.3, 0.5]])
+    keep = np.ones(n, bool)
+    for cx, cy, r in discs:
+        keep &= np.hypot(x - cx, y - cy) > r + 0.01
+    x, y, th = x[keep], y[keep], th[keep]
+    ranges = scan(room, x, y, th, discs=discs)
+    ang = th[:, None] + np.arange(36)[None, :] * (2 * math.pi / 36)
+    truth = box_range(x[:, None], y[:, None], ang)
+    for cx, cy, r in discs:
+        truth = np.minimum(truth, disc_range(x[:, None], y[:, None], ang, cx, cy, r))
+    truth = np.minimum(truth, 3.5)
+    assert np.abs(ranges - truth).max() <= RES
+    # Beams whose first hit is a disc are exact.
+    disc_first = np.zeros_like(truth, dtype=bool)
+    for cx, cy, r in discs:
+        disc_first |= disc_range(x[:, None], y[:, None], ang, cx, cy, r) < np.minimum(
+            box_range(x[:, None], y[:, None], ang) - 2 * RES, 3.5
+        )
+    assert disc_first.sum() > 100
+    np.testing.assert_allclose(ranges[disc_first], truth[disc_first], atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------------
+# BatchSim's sensor model
+
+
+def fixed_pose_sim(world, poses, seed=0):
+    """A BatchSim whose robots sit at ``poses`` (after reset), not moving."""
+    poses = np.asarray(poses, float)
+    sim = BatchSim(world, len(poses), seed=seed)
+    sim.reset()
+    sim.pose[:] = poses
+    return sim
+
+
+def test_batchsim_sees_moving_disc(room_grid):
+    spec = DiscSpec(motion="bounce", radius=0.2, speed=(0.25, 0.25), count=1)
+    world = WorldSpec(room_grid, lidar=LidarSpec(beams=36), discs=[spec])
+    poses = [[0.0, 0.0, 0.4], [-1.0, 0.5, -2.0], [1.2, -1.2, 3.0], [0.3, 1.1, 0.0]]
+    placed = np.array([[1.0, 0.5], [-0.3, 0.1], [0.6, -0.7], [-0.6, 1.3]])
+    sim = fixed_pose_sim(world, poses)
+    sim.disc_pos[:, 0] = placed
+    sim.disc_active[:] = True
+    for _ in range(3):
+        sim.step(np.zeros((4, 2)))
+        np.testing.assert_allclose(sim.pose, poses, atol=1e-12)  # zero command: no motion
+        moved = np.hypot(*(sim.disc_pos[:, 0] - placed).T)
+        assert np.all(moved > 0.01)  # the disc really moves ...
+        x, y, th = (np.asarray(poses)[:, k, None] for k in range(3))
+        ang = th + world.lidar.offsets[None, :]
+        cx, cy = sim.disc_pos[:, 0, 0, None], sim.disc_pos[:, 0, 1, None]
+        truth = np.minimum(box_range(x, y, ang), disc_range(x, y, ang, cx, cy, 0.2))
+        truth = np.clip(truth, 0.12, 3.5)
+        # ... and the ranges follow it (analytic against its *current* position).
+        assert np.abs(sim.ranges - truth).max() <= RES
+        disc_beams = disc_range(x, y, ang, cx, cy, 0.2) < box_range(x, y, ang) - 2 * RES
+        assert disc_beams.any(axis=1).all()
+        np.testing.assert_allclose(sim.ranges[disc_beams], truth[disc_beams], atol=1e-5)
+    # Deactivating the disc removes it from the scan.
+    sim.disc_active[:] = False
+    sim.step(np.zeros((4, 2)))
+    truth = np.clip(box_range(x, y, ang), 0.12, 3.5)
+    assert np.abs(sim.ranges - truth).max() <= RES
+
+
+def test_batchsim_range_min_and_range_max(room):
+    # Robot 5 cm from the right wall: the beam ahead is clipped up to range_min; the beam behind
+    # runs 3.95 m to the left wall, beyond range_max.
+    sim = fixed_pose_sim(room, [[1.95, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    sim.step(np.zeros((2, 2)))
+    assert sim.ranges.dtype == np.float32
+    assert sim.ranges[0, 0] == np.float32(0.12)
+    assert sim.ranges[0, 18] == np.float32(3.5)
+    assert sim.collided[0] and not sim.collided[1]
+    assert sim.ranges[1, 0] == pytest.approx(2.0, abs=RES)
+    assert sim.ranges.min() >= np.float32(0.12) and sim.ranges.max() <= np.float32(3.5)
+    # Noise-free BatchSim ranges are scan()'s ranges clipped to [range_min, range_max].
+    ref = scan(room, sim.pose[:, 0], sim.pose[:, 1], sim.pose[:, 2])
+    np.testing.assert_allclose(sim.ranges, np.clip(ref, 0.12, 3.5), atol=1e-6)
+
+
+def test_batchsim_inside_disc_reads_range_min(room_grid):
+    spec = DiscSpec(motion="bounce", radius=0.3, speed=(0.0, 0.0), count=1)
+    world = WorldSpec(room_grid, lidar=LidarSpec(beams=12), discs=[spec])
+    sim = fixed_pose_sim(world, [[0.0, 0.0, 0.0]])
+    sim.disc_pos[0, 0] = (0.1, 0.05)
+    sim.disc_active[:] = True
+    sim.step(np.zeros((1, 2)))
+    assert np.all(sim.ranges == np.float32(0.12))
+    assert sim.collided[0] and sim.clearance[0] == 0.0
+
+
+def _stats_sim(room_grid, **lidar):
+    world = WorldSpec(room_grid, lidar=LidarSpec(beams=36, range_max=3.5, **lidar))
+    sim = BatchSim(world, 64, seed=11)
+    sim.reset()
+    ref = scan(world, sim.pose[:, 0], sim.pose[:, 1], sim.pose[:, 2])
+    samples = []
+    for _ in range(10):
+        sim.step(np.zeros((64, 2)))
+        samples.append(sim.ranges.astype(float).copy())
+    return ref, np.array(samples)
+
+
+def test_noise_std_is_honoured(room_grid):
+    ref, samples = _stats_sim(room_grid, noise_std=0.05)
+    hits = (ref > 0.5) & (ref < 3.0)  # far from both clips
+    assert hits.sum() > 1000
+    resid = (samples - ref[None])[:, hits]
+    assert abs(resid.mean()) < 0.005
+    assert resid.std() == pytest.approx(0.05, rel=0.2)
+    # Successive readings differ (fresh noise each step), misses carry no noise.
+    assert np.all(samples[0][hits] != samples[1][hits])
+    misses = ref >= 3.5
+    assert misses.any()
+    assert np.all(samples[:, misses] == np.float32(3.5))
+
+
+def test_dropout_probability_is_honoured(room_grid):
+    ref, samples = _stats_sim(room_grid, dropout=0.25)
+    hits = (ref > 0.2) & (ref < 3.4)
+    assert hits.sum() > 1000
+    dropped = samples[:, hits] == np.float32(3.5)
+    assert dropped.mean() == pytest.approx(0.25, abs=0.03)
+    # Beams that were not dropped are the noise-free ranges.
+    kept = ~dropped
+    expected = np.broadcast_to(ref[hits], dropped.shape)
+    np.testing.assert_allclose(samples[:, hits][kept], expected[kept], atol=1e-5)
+
+
+def test_no_noise_means_repeatable_ranges(room):
+    sim = fixed_pose_sim(room, [[0.3, -0.2, 1.0]] * 2)
+    sim.step(np.zeros((2, 2)))
+    first = sim.ranges.copy()
+    sim.step(np.zeros((2, 2)))
+    np.testing.assert_array_equal(sim.ranges, first)
+    np.testing.assert_array_equal(first[0], first[1])
