@@ -32,8 +32,12 @@ def floor_plan_shapes(rooms: int = 4, room: float = 5.0, wall: float = 0.15) -> 
             lo, hi = -half + j * room, -half + (j + 1) * room
             door = rng.uniform(lo + 1.0, hi - 2.0)
             for a, b in ((lo, door), (door + 1.0, hi)):  # a wall with a 1 m doorway
-                shapes.append({"type": "segment", "start": [c, a], "end": [c, b], "thickness": wall})
-                shapes.append({"type": "segment", "start": [a, c], "end": [b, c], "thickness": wall})
+                shapes.append(
+                    {"type": "segment", "start": [c, a], "end": [c, b], "thickness": wall}
+                )
+                shapes.append(
+                    {"type": "segment", "start": [a, c], "end": [b, c], "thickness": wall}
+                )
     for i in range(rooms):
         for j in range(rooms):
             if rng.random() < 0.6:

@@ -119,7 +119,9 @@ def test_same_step_autoreset_and_episode_stats():
 
 
 def test_make_vec_entry_point():
-    envs = gym.make_vec("deconav/env2-dynamic-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    envs = gym.make_vec(
+        "deconav/env2-dynamic-v0", num_envs=3, vectorization_mode="vector_entry_point"
+    )
     obs, _ = envs.reset(seed=0)
     assert obs.shape == (3, 30)
     obs, *_ = envs.step(envs.action_space.sample())

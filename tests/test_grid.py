@@ -406,11 +406,6 @@ def test_missing_yaml_file(tmp_path):
         load_map_server(tmp_path / "nowhere.yaml")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="src bug: non-numeric negate/thresholds/yaw raise a bare ValueError, not ConfigError",
-)
 @pytest.mark.parametrize(
     "field_value",
     [("negate", "yes"), ("occupied_thresh", "high"), ("free_thresh", "low"),

@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from deconav.sim import BatchSim, DiscSpec, LidarSpec, WorldSpec, rasterize, scan
+from deconav.sim import BatchSim, DiscSpec, LidarSpec, OccupancyGrid, WorldSpec, rasterize, scan
 
 RES = 0.025
 ROOM_HALF = 2.0  # inner faces of the room walls at +-2 m
@@ -156,10 +156,6 @@ def test_pose_inside_clutter_returns_zero(room):
     assert np.all(scan(room, [1.95], [0.3], [0.3]) > 0.0)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="src bug: beams tunnel through one-cell-wide diagonal walls (march min step 0.5 cell)",
-)
 def test_thin_diagonal_wall_stops_every_beam():
     u = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])
     nrm = np.array([-u[1], u[0]])
@@ -174,6 +170,36 @@ def test_thin_diagonal_wall_stops_every_beam():
     r = scan(world, p[:, 0], p[:, 1], ang, beam_offsets=np.array([0.0]))[:, 0]
     truth = off / (np.cos(ang) * nrm[0] + np.sin(ang) * nrm[1])  # distance to the centre line
     assert np.abs(r - truth).max() <= 2 * RES
+
+
+@pytest.mark.parametrize("anti", [False, True])
+def test_one_pixel_diagonal_grid_stops_every_beam(anti):
+    """A raw grid (as from a map_server image) whose wall cells touch only at corners."""
+    n = 200
+    occ = np.eye(n, dtype=bool)
+    if anti:
+        occ = occ[:, ::-1]
+    grid = OccupancyGrid(occ, RES, (-n * RES / 2, -n * RES / 2))
+    world = WorldSpec(grid, lidar=LidarSpec(range_max=5.0))
+    # The wall runs along y = x (or y = -x) through the map centre.
+    u = np.array([1.0, -1.0 if anti else 1.0]) / math.sqrt(2)
+    nrm = np.array([-u[1], u[0]])
+    rng = np.random.default_rng(5)
+    m = 3000
+    along = rng.uniform(-1.5, 1.5, m)
+    off = rng.uniform(0.1, 0.8, m)
+    side = rng.choice([-1.0, 1.0], m)  # start on either side of the wall
+    p = along[:, None] * u - (side * off)[:, None] * nrm
+    ang = np.arctan2(side * nrm[1], side * nrm[0]) + rng.uniform(-0.6, 0.6, m)
+    r = scan(world, p[:, 0], p[:, 1], ang, beam_offsets=np.array([0.0]))[:, 0]
+    cos_inc = np.cos(ang) * side * nrm[0] + np.sin(ang) * side * nrm[1]
+    truth = off / cos_inc  # to the wall's centre line
+    # Measured across the wall: the cells covering the line reach 0.71 cell from it, a cell
+    # added to close a corner gap 1.41 cells, plus the march's 1/8 cell. Crucially no beam
+    # crosses the line: the chain of cells covers it completely.
+    across = (r - truth) * cos_inc / RES
+    assert across.max() <= 0.5, "a beam went through the wall"
+    assert across.min() >= -1.75
 
 
 # --------------------------------------------------------------------------------------------

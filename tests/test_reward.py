@@ -50,7 +50,11 @@ def hand_potentials(cfg: RewardConfig, pose, goal):
     d = math.hypot(dx, dy)
     g = (math.atan2(dy, dx) - pose[2] + math.pi) % (2 * math.pi) - math.pi
     delta_g = math.pi / 4 if abs(g) <= math.pi / 4 else abs(g)
-    return (-cfg.c_progress * d, -cfg.c_heading * delta_g, cfg.c_clearance * min(wall_clearance(*pose[:2]), 1.0))
+    return (
+        -cfg.c_progress * d,
+        -cfg.c_heading * delta_g,
+        cfg.c_clearance * min(wall_clearance(*pose[:2]), 1.0),
+    )
 
 
 def test_action_table_matches_design(room):

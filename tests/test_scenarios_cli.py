@@ -117,7 +117,9 @@ def test_corrupt_map_image(tmp_path):
 
 
 def test_cli_errors_exit_2_with_one_line(tmp_path, capsys):
-    assert main(["render", "no-such-scenario", "goal-seeker", "--out", str(tmp_path / "a.png")]) == 2
+    assert (
+        main(["render", "no-such-scenario", "goal-seeker", "--out", str(tmp_path / "a.png")]) == 2
+    )
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "no-such-scenario" in err
     bad = tmp_path / "bad.yaml"
@@ -131,7 +133,10 @@ def test_cli_errors_exit_2_with_one_line(tmp_path, capsys):
 
 def test_cli_scenarios_lists_every_scenario():
     out = subprocess.run(
-        [sys.executable, "-m", "deconav.cli", "scenarios"], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "deconav.cli", "scenarios"],
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout
     for name in builtin_names():
         assert name in out

@@ -80,8 +80,11 @@ class DecoNavEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        out = self.core.step(np.asarray(action).reshape(1, -1)
-                             if self.core.action_table is None else np.asarray([action]))
+        out = self.core.step(
+            np.asarray(action).reshape(1, -1)
+            if self.core.action_table is None
+            else np.asarray([action])
+        )
         terminated = bool(out["terminated"][0])
         truncated = bool(out["truncated"][0])
         self._needs_reset = terminated or truncated

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 
 
-
 def draw_frame(
     core,
     i: int = 0,
@@ -69,7 +68,9 @@ def draw_frame(
         t = np.asarray(trail)
         ax.plot(t[:, 0], t[:, 1], color="tab:green", lw=1.5)
     gx, gy = sim.goal[i]
-    ax.add_patch(Circle((gx, gy), core.world.episode.goal_tolerance, fill=False, color="gold", lw=2))
+    ax.add_patch(
+        Circle((gx, gy), core.world.episode.goal_tolerance, fill=False, color="gold", lw=2)
+    )
     ax.plot(gx, gy, marker="*", color="gold", markersize=14, markeredgecolor="k")
     ax.add_patch(Circle((x, y), core.world.robot.collision_radius, color="tab:green", alpha=0.6))
     ax.plot([x, x + 0.3 * np.cos(th)], [y, y + 0.3 * np.sin(th)], color="k", lw=2)

@@ -85,7 +85,9 @@ def reward_config(spec: str | Mapping[str, Any] | RewardConfig | None, source: s
     values = dict(spec)
     preset = values.pop("preset", "default")
     if preset not in PRESETS:
-        raise ConfigError(source, "reward.preset", f"unknown preset {preset!r}; use {list(PRESETS)}")
+        raise ConfigError(
+            source, "reward.preset", f"unknown preset {preset!r}; use {list(PRESETS)}"
+        )
     values = {**PRESETS[preset], **values}
     names = {f.name: f for f in dataclasses.fields(RewardConfig)}
     for k, v in values.items():

@@ -198,7 +198,9 @@ def _number_list(value: Any, n: int | None, source: Path, where: str) -> list[fl
     return [float(v) for v in value]
 
 
-def _regions(value: Any, source: Path, where: str) -> list[tuple[float, float, float, float]] | None:
+def _regions(
+    value: Any, source: Path, where: str
+) -> list[tuple[float, float, float, float]] | None:
     if value is None:
         return None
     if not isinstance(value, list) or not value:
@@ -214,7 +216,9 @@ def _regions(value: Any, source: Path, where: str) -> list[tuple[float, float, f
 
 def _grid(spec: Any, source: Path) -> OccupancyGrid:
     if not isinstance(spec, Mapping):
-        raise ConfigError(source, "map", "missing; give resolution, bounds and shapes, or map_server")
+        raise ConfigError(
+            source, "map", "missing; give resolution, bounds and shapes, or map_server"
+        )
     if "map_server" in spec:
         return load_map_server(spec["map_server"])
     res = spec.get("resolution")

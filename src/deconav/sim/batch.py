@@ -14,12 +14,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from scipy import ndimage
 
 from deconav.errors import DecoNavError
 from deconav.sim import kernels
+from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
 from deconav.sim.world import MOTIONS, WorldSpec
+
+
+def _march_field(framed: OccupancyGrid) -> np.ndarray:
+    """The lidar's march steps for a framed grid, with corner-only gaps closed."""
+    closed = OccupancyGrid(close_diagonal_gaps(framed.occupied), framed.resolution, framed.origin)
+    return kernels.march_field(closed.clearance, framed.resolution)
 
 
 def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -50,6 +58,7 @@ class BatchSim:
         self.clear_field = framed.clearance
         self.origin = framed.origin
         self.res = float(grid.resolution)
+        self.march_field = _march_field(framed)
         self.beam_cos = np.cos(lidar.offsets)
         self.beam_sin = np.sin(lidar.offsets)
 
@@ -72,6 +81,8 @@ class BatchSim:
         self.reached = np.zeros(n, dtype=bool)
         self.truncated = np.zeros(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
+        # Below this many envs, launching threads costs more than it saves (4x at N = 1).
+        self._serial = n < 16
         self._work = np.zeros((n, 4, b))  # per-env lidar scratch (directions, march state)
         self._act = np.zeros((n, b), dtype=np.int64)
 
@@ -101,7 +112,7 @@ class BatchSim:
             if regions:
                 inside = np.zeros_like(ok)
                 for x0, y0, x1, y1 in regions:
-                    inside |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+                    inside |= (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
                 ok &= inside
             if not ok.any():
                 raise DecoNavError(
@@ -167,10 +178,10 @@ class BatchSim:
         """Start new episodes where ``mask`` is True (everywhere if None)."""
         w, lid, ep = self.world, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        kernels.reset_kernel(
+        self._launch(kernels.reset_kernel,
             self._all if mask is None else np.ascontiguousarray(mask, dtype=bool),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, ox, oy, self.res, 1.0 / self.res,
+            self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
             self.start_cands, self.goal_cands, self.disc_cands,
             ep.min_goal_distance, ep.spawn_clearance, ep.goal_tolerance, w.robot.collision_radius,
             self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
@@ -196,10 +207,10 @@ class BatchSim:
         """
         r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        kernels.step_kernel(
+        self._launch(kernels.step_kernel,
             np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, ox, oy, self.res, 1.0 / self.res,
+            self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
             r.v_max, r.w_max, self._dv, self._dw, ep.dt, r.collision_radius, ep.goal_tolerance,
             ep.max_steps,
             self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
@@ -209,6 +220,17 @@ class BatchSim:
             self.ranges, self.clearance, self.goal_dist, self.heading_err,
             self.collided, self.reached, self.truncated,
         )  # fmt: skip
+
+    def _launch(self, kernel, *args) -> None:
+        if not self._serial:
+            kernel(*args)
+            return
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            kernel(*args)
+        finally:
+            numba.set_num_threads(threads)
 
     def scan(
         self,
@@ -247,7 +269,7 @@ def scan(
     work = np.zeros((xs.shape[0], 4, offsets.shape[0]))
     act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
     kernels.scan_kernel(
-        xs, ys, ths, grid.clearance, grid.origin[0], grid.origin[1], float(grid.resolution),
+        xs, ys, ths, _march_field(grid), grid.origin[0], grid.origin[1], float(grid.resolution),
         1.0 / grid.resolution, np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
         np.cos(offsets), np.sin(offsets), world.lidar.range_max, work, act, out,
     )  # fmt: skip

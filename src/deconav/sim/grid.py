@@ -42,7 +42,9 @@ class OccupancyGrid:
     def __post_init__(self) -> None:
         self.occupied = np.ascontiguousarray(self.occupied, dtype=bool)
         if self.occupied.ndim != 2 or min(self.occupied.shape) < 2:
-            raise ValueError(f"occupied must be a 2D array of at least 2x2, got {self.occupied.shape}")
+            raise ValueError(
+                f"occupied must be a 2D array of at least 2x2, got {self.occupied.shape}"
+            )
         if not self.resolution > 0:
             raise ValueError(f"resolution must be positive, got {self.resolution}")
         self.origin = (float(self.origin[0]), float(self.origin[1]))
@@ -203,9 +205,12 @@ def shape_mask(
         a = _vec(shape.get("start"), 2, source, f"{where}.start")
         b = _vec(shape.get("end"), 2, source, f"{where}.end")
         thickness = _positive(shape.get("thickness", 0.1), source, f"{where}.thickness")
-        return _segment_distance(X, Y, a, b) <= max(0.5 * thickness, half_cell)
+        # At least 0.75 cell half-width: a thin wall at any angle rasterises 4-connected.
+        return _segment_distance(X, Y, a, b) <= max(0.5 * thickness, 0.75 * grid.resolution)
     raise ConfigError(
-        source, f"{where}.type", f"unknown shape {kind!r}; use rectangle, circle, polygon or segment"
+        source,
+        f"{where}.type",
+        f"unknown shape {kind!r}; use rectangle, circle, polygon or segment",
     )
 
 
@@ -253,12 +258,14 @@ def load_map_server(path: str | Path) -> OccupancyGrid:
     origin = meta.get("origin", [0.0, 0.0, 0.0])
     if not isinstance(origin, list) or len(origin) not in (2, 3):
         raise ConfigError(path, "origin", f"expected [x, y, yaw], got {origin!r}")
-    ox, oy = _vec(origin[:2], 2, str(path), "origin")
-    if len(origin) == 3 and abs(float(origin[2])) > 1e-9:
+    ox, oy, yaw = _vec([*origin, 0.0][:3], 3, str(path), "origin")
+    if abs(yaw) > 1e-9:
         raise ConfigError(path, "origin", "rotated maps (yaw != 0) are not supported")
-    negate = int(meta.get("negate", 0))
-    occ_t = float(meta.get("occupied_thresh", 0.65))
-    free_t = float(meta.get("free_thresh", 0.196))
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1, True, False):
+        raise ConfigError(path, "negate", f"expected 0 or 1, got {negate!r}")
+    occ_t = _unit(meta.get("occupied_thresh", 0.65), path, "occupied_thresh")
+    free_t = _unit(meta.get("free_thresh", 0.196), path, "free_thresh")
     if not 0 <= free_t <= occ_t <= 1:
         raise ConfigError(path, "free_thresh", "need 0 <= free_thresh <= occupied_thresh <= 1")
     image_path = (path.parent / str(meta["image"])).resolve()
@@ -266,6 +273,28 @@ def load_map_server(path: str | Path) -> OccupancyGrid:
     p = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
     occupied = ~(p < free_t)  # occupied or unknown
     return OccupancyGrid(np.flipud(occupied), resolution, (float(ox), float(oy)))
+
+
+def _unit(value: Any, path: Path, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise ConfigError(path, name, f"expected a number in [0, 1], got {value!r}")
+    return float(value)
+
+
+def close_diagonal_gaps(occupied: np.ndarray) -> np.ndarray:
+    """Fill one cell wherever two obstacle cells touch only at a corner.
+
+    A one-pixel diagonal wall is closed to a ray only through the corners it shares; a march
+    that samples the ray can step across. Filling one of the two free cells of each such corner
+    makes the wall 4-connected (at most one cell thicker), so no beam passes.
+    """
+    o = occupied
+    diag = o[:-1, :-1] & o[1:, 1:] & ~o[:-1, 1:] & ~o[1:, :-1]
+    anti = o[:-1, 1:] & o[1:, :-1] & ~o[:-1, :-1] & ~o[1:, 1:]
+    out = o.copy()
+    out[:-1, 1:] |= diag
+    out[:-1, :-1] |= anti
+    return out
 
 
 def _read_gray(image_path: Path, yaml_path: Path) -> np.ndarray:
@@ -287,7 +316,9 @@ def _read_gray(image_path: Path, yaml_path: Path) -> np.ndarray:
     return gray
 
 
-def save_map_server(grid: OccupancyGrid, yaml_path: str | Path, image_name: str | None = None) -> Path:
+def save_map_server(
+    grid: OccupancyGrid, yaml_path: str | Path, image_name: str | None = None
+) -> Path:
     """Write ``grid`` as a map_server YAML + PGM pair (occupied black, free white)."""
     from PIL import Image
 

@@ -90,17 +90,30 @@ def _cell_clearance(clear, ox, oy, inv_res, x, y):
     return clear[int(gy), int(gx)]
 
 
+def march_field(clearance, res):
+    """Per cell, the step (in cells) a lidar march may safely take from anywhere in it; 0 in
+    obstacles.
+
+    A point of a cell is at most half a diagonal from its centre, and the clearance of a centre
+    overestimates the true boundary distance by at most 0.21 cells, so ``clearance - 1 cell`` is
+    safe; steps are at least half a cell so a march near a wall still advances.
+    """
+    steps = np.maximum(clearance / res - 1.0, 0.5)
+    return np.ascontiguousarray(np.where(clearance > 0.0, steps, 0.0), dtype=np.float32)
+
+
 @njit(cache=True, inline="always")
-def _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
+def _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
     """Ranges along unit directions ``(bc[b], bs[b])`` to the first occupied cell (or rmax).
 
-    Writes metres into ``t``; ``tf`` and ``act`` are scratch rows of the same length. All beams
-    march in lockstep: one march step is a dependent chain of loads (latency-bound), so stepping
-    many independent beams in one loop lets the CPU overlap them, about 3x faster than one by one.
+    ``march`` is :func:`march_field` of a framed grid. Writes metres into ``t``; ``tf`` and
+    ``act`` are scratch rows of the same length. All beams march in lockstep: one march step is
+    a dependent chain of loads (latency-bound), so stepping many independent beams in one loop
+    lets the CPU overlap them, about 3x faster than one beam after another.
     """
     n_beams = bc.shape[0]
-    d = _cell_clearance(clear, ox, oy, inv_res, x, y)
-    if d <= 0.0:
+    step = _cell_clearance(march, ox, oy, inv_res, x, y)
+    if step <= 0.0:
         for b in range(n_beams):
             t[b] = 0.0  # the sensor itself is inside an obstacle (or off the map)
         return
@@ -109,9 +122,6 @@ def _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
     gx = (x - ox) * inv_res
     gy = (y - oy) * inv_res
     tmax = rmax * inv_res
-    # A point of a cell is at most half a diagonal from its centre, and the clearance of a centre
-    # overestimates the true boundary distance by at most 0.21 cells: a step of d - 1 is safe.
-    step = max(d * inv_res - 1.0, 0.5)
     for b in range(n_beams):
         tf[b] = 0.0
         t[b] = step
@@ -125,14 +135,14 @@ def _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
             if tb >= tmax:
                 # The last stretch may still hold a wall: check the end point itself.
                 t[b] = tmax
-                if clear[int(gy + tmax * bs[b]), int(gx + tmax * bc[b])] > 0.0:
+                if march[int(gy + tmax * bs[b]), int(gx + tmax * bc[b])] > 0.0:
                     t[b] = -1.0  # no hit
                 continue
-            db = clear[int(gy + tb * bs[b]), int(gx + tb * bc[b])]
-            if db <= 0.0:
+            sb = march[int(gy + tb * bs[b]), int(gx + tb * bc[b])]
+            if sb <= 0.0:
                 continue  # hit: the boundary lies in (tf, t]
             tf[b] = tb
-            t[b] = tb + max(db * inv_res - 1.0, 0.5)
+            t[b] = tb + sb
             act[kept] = b
             kept += 1
         n_act = kept
@@ -142,9 +152,9 @@ def _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
             continue
         lo = tf[b]
         hi = t[b]
-        for _ in range(3):  # bisect on occupancy to an eighth of the last step
+        for _ in range(1):  # one bisection: the last step was half a cell, the error 1/8 cell
             mid = 0.5 * (lo + hi)
-            if clear[int(gy + mid * bs[b]), int(gx + mid * bc[b])] > 0.0:
+            if march[int(gy + mid * bs[b]), int(gx + mid * bc[b])] > 0.0:
                 lo = mid
             else:
                 hi = mid
@@ -181,7 +191,7 @@ def _wrap(a):
 
 @njit(cache=True, inline="always")
 def _sense(
-    i, pose, goal, clear, ox, oy, res, inv_res,
+    i, pose, goal, clear, march, ox, oy, res, inv_res,
     disc_pos, disc_active, disc_radius,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
     ranges, clearance, goal_dist, heading_err,
@@ -209,7 +219,7 @@ def _sense(
     for b in range(beam_cos.shape[0]):
         bc[b] = ct * beam_cos[b] - st * beam_sin[b]
         bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-    _cast_static(clear, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
+    _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
     for m in range(n_disc):
         if disc_active[i, m]:
             _cast_disc_beams(x, y, bc, bs, disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m], t)
@@ -288,7 +298,7 @@ def _sample_point(cands, rng, i, res):
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def step_kernel(
     cmd, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, ox, oy, res, inv_res,
+    clear, march, ox, oy, res, inv_res,
     v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
@@ -321,7 +331,7 @@ def step_kernel(
             th2 = th
             x += v * dt * math.cos(th)
             y += v * dt * math.sin(th)
-        path_len[i] += math.hypot(x - pose[i, 0], y - pose[i, 1])
+        path_len[i] += v * dt  # arc length driven
         pose[i, 0] = x
         pose[i, 1] = y
         pose[i, 2] = _wrap(th2)
@@ -366,7 +376,7 @@ def step_kernel(
                 _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
         _sense(
-            i, pose, goal, clear, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            i, pose, goal, clear, march, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
         )  # fmt: skip
@@ -380,7 +390,7 @@ def step_kernel(
 @njit(cache=True, parallel=True)
 def reset_kernel(
     mask, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, ox, oy, res, inv_res,
+    clear, march, ox, oy, res, inv_res,
     start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
@@ -477,7 +487,7 @@ def reset_kernel(
                     disc_pos[i, m, 1] = py
 
         _sense(
-            i, pose, goal, clear, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            i, pose, goal, clear, march, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
         )  # fmt: skip
@@ -486,7 +496,7 @@ def reset_kernel(
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def scan_kernel(
-    xs, ys, thetas, clear, ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max,
+    xs, ys, thetas, march, ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max,
     work, act, out,
 ):  # fmt: skip
     """Noise-free scans from arbitrary poses against the static map and fixed discs (for tests,
@@ -501,6 +511,8 @@ def scan_kernel(
             bc[b] = ct * beam_cos[b] - st * beam_sin[b]
             bs[b] = st * beam_cos[b] + ct * beam_sin[b]
         t = out[i]
-        _cast_static(clear, ox, oy, res, inv_res, xs[i], ys[i], bc, bs, range_max, t, work[i, 3], act[i])
+        _cast_static(
+            march, ox, oy, res, inv_res, xs[i], ys[i], bc, bs, range_max, t, work[i, 3], act[i]
+        )
         for m in range(disc_xy.shape[0]):
             _cast_disc_beams(xs[i], ys[i], bc, bs, disc_xy[m, 0], disc_xy[m, 1], disc_r[m], t)
