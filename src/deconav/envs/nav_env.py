@@ -58,6 +58,7 @@ class DecoNavEnv(gym.Env):
         self.render_mode = render_mode
         self._trail: list[tuple[float, float]] = []
         self._needs_reset = True
+        self._seeded = False
 
     @property
     def sim(self):
@@ -68,7 +69,7 @@ class DecoNavEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.core.sim.seed_env(0, seed)
-        elif self._needs_reset and not hasattr(self, "_seeded"):
+        elif not self._seeded:
             # No seed ever given: draw one from Gymnasium's generator so runs still differ.
             self.core.sim.seed_env(0, int(self.np_random.integers(2**63)))
         self._seeded = True
@@ -80,11 +81,7 @@ class DecoNavEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        out = self.core.step(
-            np.asarray(action).reshape(1, -1)
-            if self.core.action_table is None
-            else np.asarray([action])
-        )
+        out = self.core.step(np.asarray(action)[None])  # a batch of one
         terminated = bool(out["terminated"][0])
         truncated = bool(out["truncated"][0])
         self._needs_reset = terminated or truncated
