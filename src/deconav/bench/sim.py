@@ -8,6 +8,7 @@ moving discs with the same lidar in the same process, so the ratio is fair to th
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import statistics
@@ -40,8 +41,6 @@ def sim_rate(
     seed: int = 0,
 ) -> float:
     """Env-steps/s of :class:`BatchSim` alone (kinematics, discs, collision, lidar, resets)."""
-    import dataclasses
-
     sc = load_scenario(scenario)
     world = dataclasses.replace(sc.world, lidar=dataclasses.replace(sc.world.lidar, beams=beams))
     sim = BatchSim(world, num_envs, seed=seed)

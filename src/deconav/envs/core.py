@@ -6,6 +6,7 @@ Shared by the single :class:`~deconav.envs.nav_env.DecoNavEnv` and the batched
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -119,16 +120,14 @@ class NavCore:
         """Velocity commands ``(N, 2)`` from a batch of actions; out-of-range values are clipped."""
         a = np.asarray(actions)
         if self.action_table is not None:
-            if a.shape != (self.num_envs,) and a.size == self.num_envs:
-                a = a.reshape(self.num_envs)
-            if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
-                if a.dtype.kind == "f" and np.isnan(a).any():
-                    raise ValueError("action contains NaN; expected action indices")
-                a = a.astype(np.int64)
+            a = a.reshape(self.num_envs)
+            if a.dtype.kind == "f" and np.isnan(a).any():
+                raise ValueError("action contains NaN; expected action indices")
+            a = a.astype(np.int64, copy=False)
             if ((a < 0) | (a >= len(self.action_table))).any():
                 raise ValueError(f"discrete action out of range 0..{len(self.action_table) - 1}")
             return self.action_table[a]
-        a = np.asarray(a, dtype=np.float64).reshape(self.num_envs, 2)
+        a = a.astype(np.float64, copy=False).reshape(self.num_envs, 2)
         if not np.isfinite(a).all():
             raise ValueError("action contains NaN or inf; expected values in [-1, 1]")
         a = np.clip(a, -1.0, 1.0)
@@ -224,8 +223,6 @@ class NavCore:
 
 
 def _with_beams(world, beams: int):
-    import dataclasses
-
     if beams < 1:
         raise ConfigError(None, "beams", "must be at least 1")
     return dataclasses.replace(world, lidar=dataclasses.replace(world.lidar, beams=int(beams)))

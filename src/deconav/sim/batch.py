@@ -190,14 +190,10 @@ class BatchSim:
             self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
             self.ranges, self.clearance, self.goal_dist, self.heading_err,
         )  # fmt: skip
-        if mask is None:
-            self.collided[:] = False
-            self.reached[:] = False
-            self.truncated[:] = False
-        else:
-            self.collided[mask] = False
-            self.reached[mask] = False
-            self.truncated[mask] = False
+        rows = slice(None) if mask is None else mask
+        self.collided[rows] = False
+        self.reached[rows] = False
+        self.truncated[rows] = False
 
     def step(self, cmd: np.ndarray) -> None:
         """Apply ``cmd[i] = (v, w)`` (m/s, rad/s; clipped to the robot's limits) for one period.

@@ -443,7 +443,7 @@ def reset_kernel(
                 disc_active[i, m] = True
 
         # Start: clear of the static map (by construction) and of every present disc.
-        sx, sy = _sample_point(start_cands, rng, i, res)
+        sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
         for _ in range(1000):
             sx, sy = _sample_point(start_cands, rng, i, res)
             ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
