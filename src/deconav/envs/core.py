@@ -210,6 +210,32 @@ class NavCore:
             "outcome": outcome,
         }
 
+    # -- state for checkpoints -----------------------------------------------------------------
+
+    _CORE_STATE = ("obs", "prev_cmd", "phi", "ep_return", "ep_length")
+    _SIM_STATE = (
+        "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear", "ranges", "clearance",
+        "goal_dist", "heading_err", "collided", "reached", "truncated", "disc_pos", "disc_vel",
+        "disc_speed", "disc_wp_idx", "disc_active", "disc_appear",
+    )  # fmt: skip
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Copies of every array that changes while stepping (restore with :meth:`set_state`)."""
+        state = {f"core.{k}": getattr(self, k).copy() for k in self._CORE_STATE}
+        state.update({f"sim.{k}": getattr(self.sim, k).copy() for k in self._SIM_STATE})
+        return state
+
+    def set_state(self, state: Mapping[str, np.ndarray]) -> None:
+        """Continue exactly where :meth:`get_state` was taken (same scenario and num_envs)."""
+        for key, value in state.items():
+            owner, _, name = key.partition(".")
+            target = self if owner == "core" else self.sim
+            current = getattr(target, name)
+            value = np.asarray(value)
+            if value.shape != current.shape:
+                raise ValueError(f"state {key}: shape {value.shape}, expected {current.shape}")
+            current[...] = value.view(current.dtype) if value.dtype != current.dtype else value
+
     def episode_stats(self, rows: np.ndarray, outcome: np.ndarray) -> dict[str, np.ndarray]:
         """Summary of the episodes ending in ``rows`` (call before resetting them)."""
         s = self.sim

@@ -1,0 +1,65 @@
+"""Atomic checkpoint files, loaded with ``torch.load(..., weights_only=True)``.
+
+A checkpoint is a dict of tensors and plain values only (no pickled objects), so loading one
+never runs code. NumPy arrays are stored as tensors (``uint64`` as ``int64`` bit patterns).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from deconav.errors import DecoNavError
+
+#: Written into every file; a file with another format is refused.
+CHECKPOINT_FORMAT = "deconav-ppo-checkpoint/1"
+MODEL_FORMAT = "deconav-ppo-model/1"
+
+
+def save_atomic(obj: dict[str, Any], path: str | Path) -> None:
+    """Write ``obj`` to ``path`` via a temporary file and a rename (never a half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load(path: str | Path, expected_format: str) -> dict[str, Any]:
+    """Load a file written by :func:`save_atomic`, refusing anything corrupt or of another kind."""
+    path = Path(path)
+    if not path.is_file():
+        raise DecoNavError(f"{path}: no such checkpoint file")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated or foreign files
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DecoNavError(f"{path}: not a readable checkpoint ({first[:120]})") from None
+    if not isinstance(obj, dict) or obj.get("format") != expected_format:
+        found = obj.get("format") if isinstance(obj, dict) else type(obj).__name__
+        raise DecoNavError(f"{path}: format: expected {expected_format!r}, found {found!r}")
+    return obj
+
+
+def arrays_to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    out = {}
+    for k, v in arrays.items():
+        v = np.ascontiguousarray(v)
+        out[k] = torch.from_numpy(v.view(np.int64) if v.dtype == np.uint64 else v.copy())
+    return out
+
+
+def tensors_to_arrays(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
+    return {k: v.numpy() for k, v in tensors.items()}

@@ -1,0 +1,288 @@
+"""Hyperparameters of the PPO family, the shipped per-variant YAML files, and their loading.
+
+``train_config("ppo-sca", file=None, overrides={"lr": 1e-3})`` gives the :class:`PPOConfig` of a
+variant: the dataclass defaults, then ``configs/<variant>.yaml``, then a user file, then CLI
+overrides. Unknown keys and wrong types are :class:`~deconav.errors.ConfigError`\\ s naming the
+file and the field.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from deconav.errors import ConfigError
+
+#: The variants of the paper (plus ``ppo-sca``, both extensions together).
+PPO_VARIANTS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ppo-sca")
+
+
+@dataclass
+class PPOConfig:
+    """Everything a PPO-family run needs besides the scenario. One field per hyperparameter."""
+
+    algo: str = "ppo-s"
+    """Variant name, one of :data:`PPO_VARIANTS` (informational; the switches below decide)."""
+    total_steps: int = 1_000_000
+    """Environment steps to train for (summed over the parallel environments)."""
+    seed: int = 0
+    """Seeds the network initialisation, action sampling and the training environments."""
+
+    # -- environment ---------------------------------------------------------------------------
+    num_envs: int = 32
+    """Parallel environments in the batched vector env."""
+    reward: str = "default"
+    """Reward preset of :mod:`deconav.envs.reward`: ``base`` (eq. 10 only) or ``default``
+    (eq. 10 plus the potential terms of eq. 11-14)."""
+    reward_options: dict = dataclasses.field(default_factory=dict)
+    """Overrides of reward fields, e.g. ``{c_progress: 5.0}``."""
+    action_type: str = "discrete"
+    """``discrete`` (the paper's 15 velocity levels, categorical policy) or ``continuous``
+    (Gaussian policy with a state-independent log-std)."""
+    frame_stack: int = 1
+    """Observation frames stacked (1 = the latest only)."""
+    beams: int | None = None
+    """Lidar beams fed to the network; None keeps the scenario's (24 by default)."""
+
+    # -- PPO (eq. 1-6) -------------------------------------------------------------------------
+    n_steps: int = 128
+    """Steps per environment per rollout; the batch is ``num_envs * n_steps``."""
+    gamma: float = 0.99
+    """Discount factor (also used by the shaping potential)."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    anneal_lr: bool = True
+    """Decay the learning rate linearly to 0 over ``total_steps``."""
+    update_epochs: int = 10
+    """Passes over each rollout."""
+    num_minibatches: int = 4
+    """Minibatches per pass."""
+    clip_coef: float = 0.2
+    """Surrogate clipping epsilon."""
+    clip_vloss: bool = False
+    """Clip the value loss around the old values as well."""
+    ent_coef: float = 0.01
+    """Entropy bonus coefficient c_e."""
+    vf_coef: float = 0.5
+    """Value loss coefficient c_v."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clipping threshold."""
+    target_kl: float | None = 0.03
+    """Stop the epochs of an update once the approximate KL exceeds this (None = never)."""
+    norm_adv: bool = True
+    """Normalise advantages per minibatch."""
+    reward_scale: float = 0.1
+    """Rewards are multiplied by this for learning (logs show the unscaled ones); keeps value
+    targets near unit size with the +60 / -30 outcome rewards."""
+
+    # -- networks (eq. 7-9) --------------------------------------------------------------------
+    hidden_sizes: list = dataclasses.field(default_factory=lambda: [128, 128])
+    """Hidden layer widths of the actor and of the critic (separate networks)."""
+    activation: str = "tanh"
+    """Hidden activation: ``tanh``, ``relu`` or ``elu``."""
+    init_log_std: float = -0.5
+    """Initial log standard deviation of the Gaussian policy (continuous actions)."""
+
+    # -- credit assignment, PPO-SC (design section 3) -------------------------------------------
+    credit_assignment: bool = False
+    """Redistribute the outcome reward over segments and mix the two advantages (eq. 15-17)."""
+    ca_segments: int = 4
+    """Number of segments N per episode fragment (eq. 16)."""
+    ca_kappa: float = 0.5
+    """Weight kappa of the original advantage AF_old (eq. 17)."""
+    ca_lambda: float = 0.5
+    """Weight lambda of the redistributed advantage AF_new (eq. 17)."""
+
+    # -- auxiliary reward model, PPO-SA (design section 4) -------------------------------------
+    aux: bool = False
+    """Heads on the actor's hidden layer predict the reward's mean and variance (eq. 18-19)."""
+    aux_coef: float = 0.1
+    """Coefficient of the auxiliary Gaussian NLL loss."""
+    aux_to_policy: bool = True
+    """Feed the detached predicted mean and std of every action to the action head."""
+    aux_logvar_min: float = -10.0
+    """Lower clamp of the predicted log-variance."""
+    aux_logvar_max: float = 5.0
+    """Upper clamp of the predicted log-variance."""
+
+    # -- logging, evaluation, checkpoints ------------------------------------------------------
+    eval_every: int = 100_000
+    """Evaluate the greedy policy every this many steps (0 = only at the end)."""
+    eval_episodes: int = 100
+    """Held-out seeded episodes per evaluation (the same set every time)."""
+    eval_seed: int = 1_000_000
+    """First seed of the evaluation episodes (training never draws episodes from seeds)."""
+    checkpoint_every: int = 200_000
+    """Write a resumable checkpoint every this many steps (and on Ctrl-C and at the end)."""
+    tensorboard: bool = True
+    """Write TensorBoard events next to ``metrics.csv``."""
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.n_steps
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.batch_size // self.num_minibatches
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(PPOConfig)}
+
+
+def variant_file(algo: str) -> Path:
+    """The shipped YAML of a variant."""
+    if algo not in PPO_VARIANTS:
+        raise ConfigError(
+            None, "algo", f"unknown algorithm {algo!r}; use {', '.join(PPO_VARIANTS)}"
+        )
+    return Path(str(resources.files("deconav.agents") / "configs" / f"{algo}.yaml"))
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """A YAML mapping from ``path`` (a clear error if missing or malformed)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(path, None, "no such file") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(path, None, f"malformed YAML: {str(exc).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(path, None, "expected a mapping of hyperparameters")
+    return data
+
+
+def apply(cfg: PPOConfig, values: Mapping[str, Any], source: str | Path | None) -> PPOConfig:
+    """``cfg`` with ``values`` set, each checked against the field's type."""
+    changes = {}
+    for key, value in values.items():
+        if key not in _FIELDS:
+            raise ConfigError(source, key, f"unknown hyperparameter; known: {', '.join(_FIELDS)}")
+        changes[key] = _checked(key, value, getattr(cfg, key), source)
+    return dataclasses.replace(cfg, **changes)
+
+
+def _checked(key: str, value: Any, current: Any, source) -> Any:
+    default = _FIELDS[key].default
+    kind = type(current if current is not None else default)
+    if value is None and (default is None or key == "beams"):
+        return None
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(source, key, f"expected true or false, got {value!r}")
+        return value
+    if kind in (int, float) or key in ("target_kl", "beams"):
+        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as a string
+            with contextlib.suppress(ValueError):
+                value = float(value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(source, key, f"expected a number, got {value!r}")
+        if key in ("beams",) or kind is int:
+            if float(value) != int(value):
+                raise ConfigError(source, key, f"expected an integer, got {value!r}")
+            return int(value)
+        return float(value)
+    if kind is list:
+        if not isinstance(value, list) or not all(isinstance(v, int) and v > 0 for v in value):
+            raise ConfigError(source, key, f"expected a list of positive integers, got {value!r}")
+        return list(value)
+    if kind is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(source, key, f"expected a mapping, got {value!r}")
+        return dict(value)
+    if not isinstance(value, str):
+        raise ConfigError(source, key, f"expected a string, got {value!r}")
+    return value
+
+
+def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
+    """Range checks that single fields cannot do alone."""
+    checks = [
+        (cfg.algo in PPO_VARIANTS, "algo", f"use one of {', '.join(PPO_VARIANTS)}"),
+        (cfg.total_steps > 0, "total_steps", "must be positive"),
+        (cfg.num_envs >= 1, "num_envs", "must be at least 1"),
+        (cfg.n_steps >= 1, "n_steps", "must be at least 1"),
+        (0.0 < cfg.gamma <= 1.0, "gamma", "must be in (0, 1]"),
+        (0.0 <= cfg.gae_lambda <= 1.0, "gae_lambda", "must be in [0, 1]"),
+        (cfg.lr > 0, "lr", "must be positive"),
+        (cfg.update_epochs >= 1, "update_epochs", "must be at least 1"),
+        (
+            1 <= cfg.num_minibatches <= cfg.batch_size,
+            "num_minibatches",
+            "must be between 1 and num_envs * n_steps",
+        ),
+        (
+            cfg.action_type in ("discrete", "continuous"),
+            "action_type",
+            "use discrete or continuous",
+        ),
+        (cfg.activation in ACTIVATIONS, "activation", f"use one of {', '.join(ACTIVATIONS)}"),
+        (len(cfg.hidden_sizes) >= 1, "hidden_sizes", "needs at least one layer"),
+        (cfg.ca_segments >= 1, "ca_segments", "must be at least 1"),
+        (cfg.aux_logvar_min < cfg.aux_logvar_max, "aux_logvar_min", "must be below aux_logvar_max"),
+        (
+            not (cfg.aux and cfg.aux_to_policy and cfg.action_type == "continuous"),
+            "aux_to_policy",
+            "needs discrete actions (one prediction per action); set it false for continuous",
+        ),
+        (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
+    ]
+    for ok, key, problem in checks:
+        if not ok:
+            raise ConfigError(source, key, problem)
+    return cfg
+
+
+ACTIVATIONS = ("tanh", "relu", "elu")
+
+
+def train_config(
+    algo: str,
+    file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> PPOConfig:
+    """The configuration of a run: defaults, the variant's YAML, ``file``, then ``overrides``."""
+    shipped = variant_file(algo)
+    cfg = apply(PPOConfig(), read_yaml(shipped), shipped)
+    cfg = dataclasses.replace(cfg, algo=algo)
+    if file is not None:
+        values = read_yaml(file)
+        if "algo" in values and values["algo"] != algo:
+            raise ConfigError(file, "algo", f"is {values['algo']!r} but --algo is {algo!r}")
+        cfg = apply(cfg, values, file)
+    if overrides:
+        cfg = apply(cfg, overrides, "--set")
+    return validate(cfg, file)
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """``["lr=1e-3", "hidden_sizes=[64, 64]"]`` -> ``{"lr": 0.001, ...}`` (values read as YAML)."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", item, "expected KEY=VALUE")
+        try:
+            out[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ConfigError("--set", key, f"cannot read value {text!r}") from None
+    return out
+
+
+def from_dict(values: Mapping[str, Any], source: str | Path) -> PPOConfig:
+    """A config saved by a run (``config.yaml`` or a checkpoint), checked."""
+    return validate(apply(PPOConfig(), values, source), source)

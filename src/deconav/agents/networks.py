@@ -1,0 +1,146 @@
+"""Fully connected actor and critic (eq. 7-9), with the optional CACritic and auxiliary heads.
+
+Actor: obs -> hidden layers -> features h. Discrete: logits over the actions; continuous: the
+mean of a Gaussian with a state-independent log-std. With the auxiliary model (PPO-SA) two heads on
+h predict the immediate reward's mean and log-variance per action; with ``aux_to_policy`` the
+detached predictions join h at the action head (the paper's "reference for the next decision").
+
+Critic: a separate network obs -> hidden layers -> V_eta(s), plus V_phi(s), the CACritic head that
+learns the redistributed returns of PPO-SC.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from deconav.agents.config import PPOConfig
+
+_ACT = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+
+
+def _layer(n_in: int, n_out: int, std: float = math.sqrt(2.0)) -> nn.Linear:
+    """Orthogonal weights, zero bias (the usual PPO initialisation)."""
+    layer = nn.Linear(n_in, n_out)
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def mlp(n_in: int, sizes: list[int], activation: str) -> nn.Sequential:
+    """Hidden layers only; the heads are added by the owner."""
+    layers: list[nn.Module] = []
+    for n_out in sizes:
+        layers += [_layer(n_in, n_out), _ACT[activation]()]
+        n_in = n_out
+    return nn.Sequential(*layers)
+
+
+class ActorCritic(nn.Module):
+    """The policy and value networks of one PPO-family agent.
+
+    Args:
+        obs_dim: observation size.
+        num_actions: discrete actions (or 2 for continuous: v, w).
+        cfg: hidden sizes, activation, and which extensions are on.
+    """
+
+    def __init__(self, obs_dim: int, num_actions: int, cfg: PPOConfig):
+        super().__init__()
+        self.discrete = cfg.action_type == "discrete"
+        self.aux = cfg.aux
+        self.aux_to_policy = cfg.aux and cfg.aux_to_policy
+        self.logvar_range = (cfg.aux_logvar_min, cfg.aux_logvar_max)
+        self.num_actions = num_actions
+        width = cfg.hidden_sizes[-1]
+
+        self.actor_body = mlp(obs_dim, cfg.hidden_sizes, cfg.activation)
+        if self.aux:
+            # Discrete: (mean, log-variance) per action from h; continuous: from (h, action).
+            n_in = width if self.discrete else width + num_actions
+            n_out = 2 * num_actions if self.discrete else 2
+            self.aux_head = _layer(n_in, n_out, std=0.01)
+        head_in = width + (2 * num_actions if self.aux_to_policy else 0)
+        self.action_head = _layer(head_in, num_actions, std=0.01)
+        if not self.discrete:
+            self.log_std = nn.Parameter(torch.full((num_actions,), float(cfg.init_log_std)))
+
+        self.critic_body = mlp(obs_dim, cfg.hidden_sizes, cfg.activation)
+        self.value_head = _layer(width, 1, std=1.0)
+        self.ca_value_head = _layer(width, 1, std=1.0) if cfg.credit_assignment else None
+
+    # -- critic --------------------------------------------------------------------------------
+
+    def values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """``(V_eta(s), V_phi(s))``; the second is None without credit assignment."""
+        z = self.critic_body(obs)
+        v = self.value_head(z).squeeze(-1)
+        v_ca = self.ca_value_head(z).squeeze(-1) if self.ca_value_head is not None else None
+        return v, v_ca
+
+    # -- actor ---------------------------------------------------------------------------------
+
+    def aux_predictions(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Discrete: predicted reward mean and log-variance of every action, each ``(n, A)``."""
+        out = self.aux_head(h)
+        mean, logvar = out[..., : self.num_actions], out[..., self.num_actions :]
+        return mean, logvar.clamp(*self.logvar_range)
+
+    def policy(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tuple | None]:
+        """``(head output, features h, aux predictions or None)``.
+
+        The head output is the logits (discrete) or the Gaussian mean (continuous).
+        """
+        h = self.actor_body(obs)
+        aux = self.aux_predictions(h) if self.aux and self.discrete else None
+        if self.aux_to_policy:
+            mean, logvar = aux
+            x = torch.cat([h, mean.detach(), (0.5 * logvar.detach()).exp()], dim=-1)
+        else:
+            x = h
+        return self.action_head(x), h, aux
+
+    def aux_for_actions(
+        self, h: torch.Tensor, aux: tuple | None, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Predicted reward mean and log-variance of the actions taken, each ``(n,)``."""
+        if self.discrete:
+            mean, logvar = aux
+            idx = actions.long().unsqueeze(-1)
+            return mean.gather(-1, idx).squeeze(-1), logvar.gather(-1, idx).squeeze(-1)
+        out = self.aux_head(torch.cat([h, actions], dim=-1))
+        return out[..., 0], out[..., 1].clamp(*self.logvar_range)
+
+    def log_prob_entropy(
+        self, head: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Log-probability of ``actions`` and the policy's entropy, per row."""
+        if self.discrete:
+            logp_all = torch.log_softmax(head, dim=-1)
+            logp = logp_all.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1)
+            entropy = -(logp_all.exp() * logp_all).sum(-1)
+            return logp, entropy
+        log_std = self.log_std.expand_as(head)
+        z = (actions - head) / log_std.exp()
+        logp = (-0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+        entropy = (0.5 + 0.5 * math.log(2 * math.pi) + log_std).sum(-1)
+        return logp, entropy
+
+    def sample(self, head: torch.Tensor, generator: torch.Generator | None = None):
+        """A sampled action per row and its log-probability."""
+        if self.discrete:
+            logp_all = torch.log_softmax(head, dim=-1)
+            actions = torch.multinomial(logp_all.exp(), 1, generator=generator).squeeze(-1)
+            return actions, logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
+        noise = torch.randn(head.shape, generator=generator)
+        actions = head + self.log_std.exp() * noise
+        logp, _ = self.log_prob_entropy(head, actions)
+        return actions, logp
+
+    def greedy(self, head: torch.Tensor) -> torch.Tensor:
+        """The most likely action (discrete) or the mean (continuous), clipped to [-1, 1]."""
+        if self.discrete:
+            return head.argmax(-1)
+        return head.clamp(-1.0, 1.0)

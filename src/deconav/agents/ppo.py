@@ -1,0 +1,485 @@
+"""PPO and its variants PPO-S, PPO-SC, PPO-SA and PPO-SCA, in one readable trainer.
+
+Read :func:`train` top to bottom: set up the batched env and the networks, then per iteration
+(1) collect ``n_steps`` from every environment into preallocated tensors, (2) compute advantages
+(GAE; with credit assignment also on the redistributed rewards, mixed by eq. 17), (3) run
+``update_epochs`` passes of minibatch updates of the clipped surrogate + value + entropy (+ the
+auxiliary NLL of eq. 19), (4) log, evaluate and checkpoint. The variants are switches in
+:class:`~deconav.agents.config.PPOConfig`:
+
+============  ======================  ===================  ====================
+variant       reward                  credit_assignment    aux
+============  ======================  ===================  ====================
+``ppo``       eq. 10 (``base``)       off                  off
+``ppo-s``     eq. 14 (shaped)         off                  off
+``ppo-sc``    eq. 14                  on                   off
+``ppo-sa``    eq. 14                  off                  on
+``ppo-sca``   eq. 14                  on                   on
+============  ======================  ===================  ====================
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import signal
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from deconav.agents import checkpoint as ckpt
+from deconav.agents.advantages import gae, gaussian_nll, mix_advantages, redistribute
+from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.networks import ActorCritic
+from deconav.agents.run_log import Progress, RunLog
+from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
+from deconav.envs.scenario import Scenario, load_scenario
+from deconav.envs.vector_env import DecoNavVectorEnv
+from deconav.errors import DecoNavError
+
+
+def env_options(cfg: PPOConfig) -> dict[str, Any]:
+    """Keyword arguments of the env that the config decides (the same for training and eval)."""
+    reward = {"preset": cfg.reward, "gamma": cfg.gamma, **cfg.reward_options}
+    opts: dict[str, Any] = {
+        "reward": reward,
+        "action_type": cfg.action_type,
+        "frame_stack": cfg.frame_stack,
+    }
+    if cfg.beams is not None:
+        opts["beams"] = cfg.beams
+    return opts
+
+
+def training_seeds(seed: int, num_envs: int) -> list[int]:
+    """One stream seed per training env, disjoint from small evaluation seeds in practice."""
+    return [int(s) for s in np.random.SeedSequence([seed, 7]).generate_state(num_envs, np.uint64)]
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` leaves behind."""
+
+    out: Path
+    global_step: int
+    interrupted: bool
+    final_eval: EpisodeBatch | None
+    wall_time: float
+
+
+def scenario_label(scenario: str | Scenario) -> str:
+    return scenario if isinstance(scenario, str) else (scenario.source or scenario.name)
+
+
+def train(
+    scenario: str | Scenario,
+    cfg: PPOConfig | None = None,
+    out: str | Path = "runs/ppo",
+    resume: bool = False,
+    progress: bool = True,
+    max_iterations: int | None = None,
+    total_steps: int | None = None,
+) -> TrainResult:
+    """Train a PPO-family agent; everything goes to ``out`` (see the module docstring).
+
+    Args:
+        scenario: scenario name or YAML path (or a Scenario).
+        cfg: hyperparameters; with ``resume`` the checkpoint's are used and this is ignored.
+        out: run directory: ``config.yaml``, ``metrics.csv``, ``tb/``, ``checkpoint.pt``,
+            ``model.pt`` (the final policy).
+        resume: continue the run in ``out`` from its ``checkpoint.pt`` (same RNG streams).
+        progress: show a progress bar (or plain lines when not on a terminal).
+        max_iterations: stop (with a checkpoint) after this many iterations of this call; for
+            tests of resuming.
+        total_steps: override ``cfg.total_steps`` (e.g. to extend a resumed run; the learning
+            rate schedule then follows the new total).
+    """
+    torch.set_num_threads(1)  # small networks: one thread is faster and steadier
+    out = Path(out)
+    state = None
+    if resume:
+        state = ckpt.load(out / "checkpoint.pt", ckpt.CHECKPOINT_FORMAT)
+        saved = from_dict(state["config"], out / "checkpoint.pt")
+        if state["scenario"] != scenario_label(scenario):
+            raise DecoNavError(
+                f"{out / 'checkpoint.pt'}: scenario: the run trained on {state['scenario']!r}, "
+                f"not {scenario_label(scenario)!r}"
+            )
+        cfg = saved
+    cfg = cfg or PPOConfig()
+    if total_steps is not None:
+        cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    out.mkdir(parents=True, exist_ok=True)
+    config_record = {"scenario": scenario_label(scenario), **cfg.to_dict()}
+    (out / "config.yaml").write_text(yaml.safe_dump(config_record, sort_keys=False))
+
+    # -- environments and networks -------------------------------------------------------------
+    envs = DecoNavVectorEnv(sc, cfg.num_envs, **env_options(cfg))
+    envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+    discrete = cfg.action_type == "discrete"
+    obs_dim = envs.single_observation_space.shape[0]
+    num_actions = envs.single_action_space.n if discrete else envs.single_action_space.shape[0]
+    torch.manual_seed(cfg.seed)
+    agent = ActorCritic(obs_dim, num_actions, cfg)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=1e-5)
+    gen = torch.Generator().manual_seed(cfg.seed)
+
+    # -- rollout storage, preallocated ---------------------------------------------------------
+    T, N = cfg.n_steps, cfg.num_envs
+    obs_buf = torch.zeros((T, N, obs_dim))
+    act_buf = torch.zeros((T, N), dtype=torch.long) if discrete else torch.zeros((T, N, 2))
+    logp_buf = torch.zeros((T, N))
+    rew_buf = torch.zeros((T, N))
+    outcome_buf = torch.zeros((T, N))  # the goal / collision part of the reward, at terminals
+    term_buf = torch.zeros((T, N), dtype=torch.bool)
+    done_buf = torch.zeros((T, N), dtype=torch.bool)
+    val_buf = torch.zeros((T, N))
+    ca_val_buf = torch.zeros((T, N))
+    trunc_val = torch.zeros((T, N))  # V(final obs) where truncated
+    trunc_ca_val = torch.zeros((T, N))
+    terms_sum = np.zeros(4)  # reward_base, progress, heading, clearance summed over the rollout
+
+    iteration, global_step = 0, 0
+    recent = collections.deque(maxlen=100)  # (return, outcome) of the latest episodes
+    if state is not None:
+        agent.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        gen.set_state(state["generator"])
+        envs.reset()  # marks the env started; its state is then overwritten
+        envs.core.set_state(ckpt.tensors_to_arrays(state["env"]))
+        iteration, global_step = int(state["iteration"]), int(state["global_step"])
+        recent.extend(tuple(x) for x in state["recent"])
+        next_obs = torch.from_numpy(envs.core.obs.copy())
+    else:
+        next_obs = torch.from_numpy(envs.reset()[0])
+
+    log = RunLog(out, cfg.tensorboard, iteration if state is not None else None, global_step)
+    bar = Progress(cfg.total_steps, global_step, f"{cfg.algo} {scenario_label(scenario)}", progress)
+    eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    interrupted = _Interrupt()
+    last_ckpt_step, last_eval_step = global_step, global_step
+    start_time, start_step = time.perf_counter(), global_step
+    wall_offset = float(state["wall_time"]) if state is not None else 0.0
+    final_eval = None
+
+    def save_checkpoint() -> None:
+        ckpt.save_atomic(
+            {
+                "format": ckpt.CHECKPOINT_FORMAT,
+                "scenario": scenario_label(scenario),
+                "config": cfg.to_dict(),
+                "iteration": iteration,
+                "global_step": global_step,
+                "wall_time": wall_offset + time.perf_counter() - start_time,
+                "model": agent.state_dict(),
+                "optimizer": optimizer.state_dict(),
+                "generator": gen.get_state(),
+                "env": ckpt.arrays_to_tensors(envs.core.get_state()),
+                "recent": [list(x) for x in recent],
+            },
+            out / "checkpoint.pt",
+        )
+
+    calls = 0
+    try:
+        with interrupted:
+            while global_step < cfg.total_steps:
+                if interrupted.flag or (max_iterations is not None and calls >= max_iterations):
+                    break
+                calls += 1
+                iteration += 1
+                # Linear annealing to 0 at total_steps.
+                frac = 1.0 - global_step / cfg.total_steps if cfg.anneal_lr else 1.0
+                lr = cfg.lr * frac
+                for group in optimizer.param_groups:
+                    group["lr"] = lr
+
+                # -- 1. rollout ------------------------------------------------------------
+                ep_returns, ep_lengths, ep_outcomes = [], [], []
+                terms_sum[:] = 0.0
+                for t in range(T):
+                    obs_buf[t] = next_obs
+                    with torch.no_grad():
+                        head, _, _ = agent.policy(next_obs)
+                        action, logp = agent.sample(head, gen)
+                        v, v_ca = agent.values(next_obs)
+                    act_buf[t] = action
+                    logp_buf[t] = logp
+                    val_buf[t] = v
+                    if v_ca is not None:
+                        ca_val_buf[t] = v_ca
+                    obs_np, reward, term, trunc, info = envs.step(action.numpy())
+                    next_obs = torch.from_numpy(obs_np)
+                    rew_buf[t] = torch.from_numpy(reward * cfg.reward_scale)
+                    term_buf[t] = torch.from_numpy(term)
+                    done_buf[t] = torch.from_numpy(term | trunc)
+                    outcome_buf[t] = torch.from_numpy(
+                        np.where(term, info["reward_base"], 0.0) * cfg.reward_scale
+                    )
+                    terms_sum += [
+                        info["reward_base"].sum(),
+                        info["reward_progress"].sum(),
+                        info["reward_heading"].sum(),
+                        info["reward_clearance"].sum(),
+                    ]
+                    if trunc.any():
+                        rows = np.flatnonzero(trunc)
+                        with torch.no_grad():
+                            fv, fv_ca = agent.values(torch.from_numpy(info["final_obs"][rows]))
+                        trunc_val[t, rows] = fv
+                        if fv_ca is not None:
+                            trunc_ca_val[t, rows] = fv_ca
+                    if "episode" in info:
+                        rows = np.flatnonzero(info["_episode"])
+                        ep = info["episode"]
+                        ep_returns += ep["r"][rows].tolist()
+                        ep_lengths += ep["l"][rows].tolist()
+                        ep_outcomes += ep["outcome"][rows].tolist()
+                global_step += T * N
+                recent.extend(zip(ep_returns, ep_outcomes, strict=True))
+
+                # -- 2. advantages ---------------------------------------------------------
+                with torch.no_grad():
+                    last_v, last_v_ca = agent.values(next_obs)
+                trunc_mask = done_buf & ~term_buf
+                next_val = torch.cat([val_buf[1:], last_v[None]])
+                next_val = torch.where(trunc_mask, trunc_val, next_val)
+                adv, ret = gae(
+                    rew_buf, val_buf, next_val, term_buf, done_buf, cfg.gamma, cfg.gae_lambda
+                )
+                ca_ret = None
+                if cfg.credit_assignment:
+                    ca_rew = redistribute(
+                        rew_buf, outcome_buf, term_buf, done_buf, cfg.ca_segments, cfg.gamma
+                    )
+                    next_ca = torch.cat([ca_val_buf[1:], last_v_ca[None]])
+                    next_ca = torch.where(trunc_mask, trunc_ca_val, next_ca)
+                    adv_ca, ca_ret = gae(
+                        ca_rew, ca_val_buf, next_ca, term_buf, done_buf, cfg.gamma, cfg.gae_lambda
+                    )
+                    adv = mix_advantages(adv, adv_ca, cfg.ca_kappa, cfg.ca_lambda)
+
+                # -- 3. update -------------------------------------------------------------
+                b_obs = obs_buf.reshape(T * N, obs_dim)
+                b_act = act_buf.reshape(T * N, *act_buf.shape[2:])
+                b_logp, b_adv = logp_buf.reshape(-1), adv.reshape(-1)
+                b_ret, b_val, b_rew = ret.reshape(-1), val_buf.reshape(-1), rew_buf.reshape(-1)
+                b_ca_ret = ca_ret.reshape(-1) if ca_ret is not None else None
+                b_ca_val = ca_val_buf.reshape(-1)
+                stats = collections.defaultdict(list)
+                epochs_done = 0
+                stop = False
+                for _ in range(cfg.update_epochs):
+                    perm = torch.randperm(T * N, generator=gen)
+                    for lo in range(0, T * N, cfg.minibatch_size):
+                        mb = perm[lo : lo + cfg.minibatch_size]
+                        head, h, aux = agent.policy(b_obs[mb])
+                        logp, entropy = agent.log_prob_entropy(head, b_act[mb])
+                        logratio = logp - b_logp[mb]
+                        ratio = logratio.exp()
+                        with torch.no_grad():
+                            approx_kl = ((ratio - 1) - logratio).mean()  # Schulman's k3
+                            clip_frac = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
+                        if cfg.target_kl is not None and approx_kl > 1.5 * cfg.target_kl:
+                            stop = True
+                            break
+                        mb_adv = b_adv[mb]
+                        if cfg.norm_adv:
+                            mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+                        pg_loss = torch.max(
+                            -mb_adv * ratio,
+                            -mb_adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
+                        ).mean()
+                        v, v_ca = agent.values(b_obs[mb])
+                        v_loss = _value_loss(v, b_ret[mb], b_val[mb], cfg)
+                        ca_loss = (
+                            _value_loss(v_ca, b_ca_ret[mb], b_ca_val[mb], cfg)
+                            if b_ca_ret is not None
+                            else torch.zeros(())
+                        )
+                        aux_loss = torch.zeros(())
+                        if cfg.aux:
+                            mean, logvar = agent.aux_for_actions(h, aux, b_act[mb])
+                            aux_loss = gaussian_nll(mean, logvar, b_rew[mb])
+                        ent = entropy.mean()
+                        loss = (
+                            pg_loss
+                            - cfg.ent_coef * ent
+                            + cfg.vf_coef * (v_loss + ca_loss)
+                            + cfg.aux_coef * aux_loss
+                        )
+                        optimizer.zero_grad(set_to_none=True)
+                        loss.backward()
+                        torch.nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+                        optimizer.step()
+                        for k, x in (
+                            ("loss", loss), ("policy_loss", pg_loss), ("value_loss", v_loss),
+                            ("ca_value_loss", ca_loss), ("aux_loss", aux_loss), ("entropy", ent),
+                            ("approx_kl", approx_kl), ("clip_fraction", clip_frac),
+                        ):  # fmt: skip
+                            stats[k].append(float(x.detach()))
+                    if stop:
+                        break
+                    epochs_done += 1
+
+                # -- 4. log, evaluate, checkpoint ------------------------------------------
+                elapsed = time.perf_counter() - start_time
+                var_ret = float(b_ret.var())
+                row: dict[str, Any] = {
+                    "iteration": iteration,
+                    "global_step": global_step,
+                    "wall_time": wall_offset + elapsed,
+                    "steps_per_second": (global_step - start_step) / max(elapsed, 1e-9),
+                    "lr": lr,
+                    "epochs_done": epochs_done,
+                    "explained_variance": (
+                        1.0 - float((b_ret - b_val).var()) / var_ret
+                        if var_ret > 0
+                        else float("nan")
+                    ),
+                    **{k: float(np.mean(v)) for k, v in stats.items()},
+                    **_episode_row(ep_returns, ep_lengths, ep_outcomes),
+                    **dict(
+                        zip(
+                            (
+                                "reward_base",
+                                "reward_progress",
+                                "reward_heading",
+                                "reward_clearance",
+                            ),
+                            (terms_sum / (T * N)).tolist(),
+                            strict=True,
+                        )
+                    ),
+                }
+                finished = global_step >= cfg.total_steps
+                if finished or (cfg.eval_every and global_step - last_eval_step >= cfg.eval_every):
+                    last_eval_step = global_step
+                    final_eval = evaluate(agent, sc, cfg, eval_seeds)
+                    row.update(_eval_row(final_eval))
+                    bar.message(
+                        f"step {global_step:,}: eval success {final_eval.rate(SUCCESS):.0%} "
+                        f"collision {final_eval.rate(COLLISION):.0%} "
+                        f"timeout {final_eval.rate(TIMEOUT):.0%} ({len(eval_seeds)} episodes)"
+                    )
+                log.write(row)
+                bar.update(global_step, _status(row, recent))
+                if finished or global_step - last_ckpt_step >= cfg.checkpoint_every:
+                    last_ckpt_step = global_step
+                    save_checkpoint()
+            if global_step < cfg.total_steps:  # interrupted or max_iterations reached
+                save_checkpoint()
+    finally:
+        bar.close()
+        log.close()
+
+    save_model(agent, cfg, scenario_label(scenario), obs_dim, num_actions, out / "model.pt")
+    return TrainResult(
+        out,
+        global_step,
+        interrupted.flag,
+        final_eval,
+        wall_offset + time.perf_counter() - start_time,
+    )
+
+
+def _value_loss(v: torch.Tensor, ret: torch.Tensor, old: torch.Tensor, cfg: PPOConfig):
+    if not cfg.clip_vloss:
+        return 0.5 * (v - ret).pow(2).mean()
+    clipped = old + (v - old).clamp(-cfg.clip_coef, cfg.clip_coef)
+    return 0.5 * torch.max((v - ret).pow(2), (clipped - ret).pow(2)).mean()
+
+
+def _episode_row(returns: list, lengths: list, outcomes: list) -> dict[str, float]:
+    if not returns:
+        return {"episodes": 0}
+    o = np.asarray(outcomes)
+    return {
+        "episodes": len(returns),
+        "episode_return": float(np.mean(returns)),
+        "episode_length": float(np.mean(lengths)),
+        "success_rate": float(np.mean(o == SUCCESS)),
+        "collision_rate": float(np.mean(o == COLLISION)),
+        "timeout_rate": float(np.mean(o == TIMEOUT)),
+    }
+
+
+def _eval_row(ev: EpisodeBatch) -> dict[str, float]:
+    ok = ev.outcome == SUCCESS
+    return {
+        "eval_success_rate": ev.rate(SUCCESS),
+        "eval_collision_rate": ev.rate(COLLISION),
+        "eval_timeout_rate": ev.rate(TIMEOUT),
+        "eval_return": float(ev.episode_return.mean()),
+        "eval_path_length": float(ev.path_length[ok].mean()) if ok.any() else float("nan"),
+    }
+
+
+def _status(row: dict[str, Any], recent) -> str:
+    text = f"{row['steps_per_second']:,.0f} steps/s"
+    if recent:
+        r = np.array(recent)
+        text += f"  return {r[:, 0].mean():7.1f}  success {np.mean(r[:, 1] == SUCCESS):4.0%}"
+    return text
+
+
+def evaluate(
+    agent: ActorCritic, scenario: Scenario, cfg: PPOConfig, seeds, greedy: bool = True
+) -> EpisodeBatch:
+    """Run the policy (greedy by default) on one seeded episode per seed."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            head, _, _ = agent.policy(torch.from_numpy(obs))
+            a = agent.greedy(head) if greedy else agent.sample(head)[0]
+        return a.numpy()
+
+    return run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
+
+
+def save_model(agent, cfg: PPOConfig, scenario: str, obs_dim: int, num_actions: int, path: Path):
+    """The policy alone, for evaluation, rendering and export."""
+    ckpt.save_atomic(
+        {
+            "format": ckpt.MODEL_FORMAT,
+            "scenario": scenario,
+            "config": cfg.to_dict(),
+            "obs_dim": obs_dim,
+            "num_actions": num_actions,
+            "model": agent.state_dict(),
+        },
+        path,
+    )
+
+
+class _Interrupt:
+    """Turns the first Ctrl-C into a flag the loop checks between iterations (the run then
+    checkpoints and stops cleanly); a second Ctrl-C interrupts at once."""
+
+    def __init__(self):
+        self.flag = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        if self.flag:
+            raise KeyboardInterrupt
+        self.flag = True
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not in the main thread: leave Ctrl-C alone
+            self._previous = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False

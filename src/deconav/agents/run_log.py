@@ -1,0 +1,123 @@
+"""Where a training run reports: ``metrics.csv``, TensorBoard events and a progress bar."""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+#: Columns of ``metrics.csv``, one row per PPO iteration (blank where nothing was measured).
+METRIC_COLUMNS = (
+    "iteration", "global_step", "wall_time", "steps_per_second", "lr",
+    "loss", "policy_loss", "value_loss", "ca_value_loss", "aux_loss", "entropy", "approx_kl",
+    "clip_fraction", "explained_variance", "epochs_done",
+    "episodes", "episode_return", "episode_length", "success_rate", "collision_rate",
+    "timeout_rate", "reward_base", "reward_progress", "reward_heading", "reward_clearance",
+    "eval_success_rate", "eval_collision_rate", "eval_timeout_rate", "eval_return",
+    "eval_path_length",
+)  # fmt: skip
+
+
+class RunLog:
+    """Appends one row per iteration to ``metrics.csv`` (and TensorBoard if enabled).
+
+    On resume, rows after the checkpoint's iteration (written after the last checkpoint by a run
+    that then crashed) are dropped, and TensorBoard purges events after its step, so the files
+    read as one uninterrupted run.
+    """
+
+    def __init__(
+        self, out: Path, tensorboard: bool, resume_iteration: int | None, resume_step: int
+    ):
+        self.path = out / "metrics.csv"
+        keep: list[dict[str, str]] = []
+        if resume_iteration is not None and self.path.exists():
+            with self.path.open(newline="") as f:
+                keep = [r for r in csv.DictReader(f) if int(r["iteration"]) <= resume_iteration]
+        self._file = self.path.open("w", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+        self._csv.writeheader()
+        self._csv.writerows(keep)
+        self._file.flush()
+        self._tb = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            purge = resume_step + 1 if resume_iteration is not None else None
+            self._tb = SummaryWriter(str(out / "tb"), purge_step=purge)
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._csv.writerow({k: _fmt(row.get(k)) for k in METRIC_COLUMNS})
+        self._file.flush()
+        if self._tb is not None:
+            step = int(row["global_step"])
+            for k, v in row.items():
+                if k not in ("iteration", "global_step") and _is_number(v):
+                    group = "eval" if k.startswith("eval_") else "train"
+                    self._tb.add_scalar(f"{group}/{k}", float(v), step)
+
+    def close(self) -> None:
+        self._file.close()
+        if self._tb is not None:
+            self._tb.close()
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v))
+
+
+def _fmt(v: Any) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+class Progress:
+    """A rich progress bar on a terminal; plain lines otherwise (logs, CI)."""
+
+    def __init__(self, total: int, done: int, title: str, enabled: bool = True):
+        self.enabled = enabled
+        self.live = enabled and sys.stderr.isatty()
+        self.total = total
+        self._bar = None
+        if self.live:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+            from rich.progress import Progress as RichProgress
+
+            self._bar = RichProgress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[status]}"),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                transient=False,
+            )
+            self._task = self._bar.add_task(title, total=total, completed=done, status="")
+            self._bar.start()
+
+    def update(self, done: int, status: str) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, completed=done, status=status)
+
+    def message(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.console.print(text)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.stop()

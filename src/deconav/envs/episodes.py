@@ -1,0 +1,95 @@
+"""Run a batched policy over a fixed set of seeded episodes, one environment per episode.
+
+Episode ``k`` of a set depends only on its seed (start, goal, obstacle motion, sensor noise), so
+every controller evaluated on the same seeds faces the same episodes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from deconav.envs.core import RUNNING, NavCore
+from deconav.envs.scenario import Scenario
+
+
+@dataclass
+class EpisodeBatch:
+    """Per-episode results, one entry per seed (arrays of equal length)."""
+
+    seeds: np.ndarray
+    outcome: np.ndarray
+    """1 success, 2 collision, 3 timeout."""
+    steps: np.ndarray
+    episode_return: np.ndarray
+    path_length: np.ndarray
+    min_clearance: np.ndarray
+    start: np.ndarray
+    """Start pose (x, y, theta) of each episode."""
+    goal: np.ndarray
+    """Goal (x, y) of each episode."""
+
+    def rate(self, outcome: int) -> float:
+        """Fraction of episodes that ended with ``outcome``."""
+        return float(np.mean(self.outcome == outcome)) if len(self.outcome) else 0.0
+
+
+def run_seeded_episodes(
+    scenario: str | Scenario,
+    act: Callable[[np.ndarray], Any],
+    seeds: Sequence[int],
+    max_batch: int = 256,
+    **env_options: Any,
+) -> EpisodeBatch:
+    """Run one episode per seed, up to ``max_batch`` at a time, with ``act(obs_batch) -> actions``.
+
+    Args:
+        scenario: scenario name, YAML path or Scenario.
+        act: maps a ``(n, obs_dim)`` float32 batch of observations to ``n`` actions.
+        seeds: one episode seed each.
+        max_batch: most episodes stepped together.
+        **env_options: reward / EnvConfig options, as for :class:`~deconav.envs.NavCore`.
+    """
+    seeds = np.asarray(list(seeds), dtype=np.int64)
+    parts = []
+    for lo in range(0, len(seeds), max_batch):
+        parts.append(_run_chunk(scenario, act, seeds[lo : lo + max_batch], env_options))
+    if not parts:
+        empty = np.zeros(0)
+        return EpisodeBatch(
+            seeds, empty, empty, empty, empty, empty, np.zeros((0, 3)), np.zeros((0, 2))
+        )
+    return EpisodeBatch(
+        seeds,
+        *(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS),
+    )
+
+
+_FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal")
+
+
+def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBatch:
+    n = len(seeds)
+    core = NavCore(scenario, n, seed=[int(s) for s in seeds], **env_options)
+    core.reset()
+    start, goal = core.sim.pose.copy(), core.sim.goal.copy()
+    outcome = np.zeros(n, dtype=np.int64)
+    steps = np.zeros(n, dtype=np.int64)
+    ret = np.zeros(n)
+    path = np.zeros(n)
+    clear = np.zeros(n)
+    running = np.ones(n, dtype=bool)
+    while running.any():
+        out = core.step(act(core.obs))
+        ret[running] += out["reward"][running]
+        ended = running & (out["outcome"] != RUNNING)
+        if ended.any():
+            outcome[ended] = out["outcome"][ended]
+            steps[ended] = core.sim.steps[ended]
+            path[ended] = core.sim.path_len[ended]
+            clear[ended] = core.sim.min_clear[ended]
+            running &= ~ended
+    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal)
