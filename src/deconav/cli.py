@@ -1,8 +1,10 @@
 """The ``deconav`` command line.
 
     deconav scenarios                                  list the scenarios
+    deconav train SCENARIO --algo ppo-s [--steps N]    train a PPO-family policy
+    deconav eval SCENARIO RUN_DIR [--episodes N]       evaluate on a seeded episode suite
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
-    deconav bench sim [--json] [--quick]               simulator speed, beside IR-SIM
+    deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
 file and field and exits with status 2.
@@ -28,6 +30,62 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from deconav.agents.config import parse_overrides, train_config
+    from deconav.agents.ppo import train
+    from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+
+    overrides = parse_overrides(args.set)
+    if args.resume:
+        if args.config or overrides or args.seed is not None or args.out:
+            raise DecoNavError(
+                "--resume continues a run with its own config; drop --config/--set/--seed/--out"
+            )
+        out, cfg, resume = args.resume, None, True
+    else:
+        if args.seed is not None:
+            overrides["seed"] = args.seed
+        if args.steps is not None:
+            overrides["total_steps"] = args.steps
+        cfg = train_config(args.algo, args.config, overrides)
+        out = args.out or f"runs/{_stem(args.scenario)}-{args.algo}-s{cfg.seed}"
+        resume = False
+    result = train(
+        args.scenario, cfg, out, resume=resume, progress=not args.quiet,
+        total_steps=args.steps if resume else None,
+    )  # fmt: skip
+    ev = result.final_eval
+    status = "interrupted, resume with --resume" if result.interrupted else "done"
+    line = f"{result.out}: {status} at step {result.global_step:,} ({result.wall_time:.0f} s)"
+    if ev is not None:
+        line += (
+            f"; eval success {ev.rate(SUCCESS):.0%}, collision {ev.rate(COLLISION):.0%}, "
+            f"timeout {ev.rate(TIMEOUT):.0%} on {len(ev.outcome)} episodes"
+        )
+    print(line)
+    return 0
+
+
+def _stem(scenario: str) -> str:
+    from pathlib import Path
+
+    return Path(scenario).stem if scenario.endswith((".yaml", ".yml")) else scenario
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    import json
+
+    from deconav.evaluation.evaluate import evaluate, format_summary
+
+    result = evaluate(args.scenario, args.controller, episodes=args.episodes, seed=args.seed)
+    summary = result.summary()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(format_summary(summary))
+    return 0
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     from deconav.evaluation.rollout import render_episode
 
@@ -46,7 +104,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         main(as_json=args.json, quick=args.quick, peer=not args.no_peer)
         return 0
-    raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim'")
+    if args.what == "train":
+        from deconav.bench.train import main as train_main
+
+        train_main(as_json=args.json, quick=args.quick, peer=not args.no_peer)
+        return 0
+    raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -59,18 +122,40 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
 
+    t = sub.add_parser("train", help="train a PPO-family policy")
+    t.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
+    t.add_argument("--algo", default="ppo-s", help="ppo, ppo-s, ppo-sc, ppo-sa or ppo-sca")
+    t.add_argument("--steps", type=int, help="environment steps (default: the config's)")
+    t.add_argument("--seed", type=int, help="run seed (default 0)")
+    t.add_argument("--config", help="YAML file of hyperparameters (over the variant's)")
+    t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one field")
+    t.add_argument("--out", help="run directory (default runs/SCENARIO-ALGO-sSEED)")
+    t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    t.add_argument("--quiet", action="store_true", help="no progress output")
+    t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser("eval", help="evaluate a controller on a seeded episode suite")
+    e.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
+    e.add_argument("controller", help="run directory, model file, or goal-seeker")
+    e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
+    e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.set_defaults(func=_cmd_eval)
+
     r = sub.add_parser("render", help="draw one episode of a controller to a GIF or PNG")
     r.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
-    r.add_argument("controller", help="controller: goal-seeker")
+    r.add_argument("controller", help="run directory, model file, or goal-seeker")
     r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
     r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     r.set_defaults(func=_cmd_render)
 
     b = sub.add_parser("bench", help="measure speed")
-    b.add_argument("what", choices=["sim"], help="sim: simulator env-steps/s beside IR-SIM")
+    b.add_argument(
+        "what", help="sim: simulator env-steps/s beside IR-SIM; train: PPO beside SB3 PPO"
+    )
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
-    b.add_argument("--no-peer", action="store_true", help="skip the IR-SIM comparison")
+    b.add_argument("--no-peer", action="store_true", help="skip the peer (IR-SIM / SB3)")
     b.set_defaults(func=_cmd_bench)
     return p
 

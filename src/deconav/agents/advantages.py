@@ -27,8 +27,8 @@ def gae(
         terminated: the episode ended at t in a terminal state (no bootstrap).
         dones: terminated or truncated at t (the recursion does not cross it).
     """
-    not_term = 1.0 - terminated.float()
-    not_done = 1.0 - dones.float()
+    not_term = 1.0 - terminated.to(rewards.dtype)
+    not_done = 1.0 - dones.to(rewards.dtype)
     deltas = rewards + gamma * not_term * next_values - values
     adv = torch.zeros_like(rewards)
     last = torch.zeros_like(rewards[0])

@@ -139,6 +139,7 @@ class PPOConfig:
 
 
 _FIELDS = {f.name: f for f in dataclasses.fields(PPOConfig)}
+_OPTIONAL = ("beams", "target_kl")  # fields that accept null
 
 
 def variant_file(algo: str) -> Path:
@@ -179,7 +180,7 @@ def apply(cfg: PPOConfig, values: Mapping[str, Any], source: str | Path | None) 
 def _checked(key: str, value: Any, current: Any, source) -> Any:
     default = _FIELDS[key].default
     kind = type(current if current is not None else default)
-    if value is None and (default is None or key == "beams"):
+    if value is None and (default is None or key in _OPTIONAL):
         return None
     if kind is bool:
         if not isinstance(value, bool):

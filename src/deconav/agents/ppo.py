@@ -124,8 +124,9 @@ def train(
     envs = DecoNavVectorEnv(sc, cfg.num_envs, **env_options(cfg))
     envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
     discrete = cfg.action_type == "discrete"
-    obs_dim = envs.single_observation_space.shape[0]
-    num_actions = envs.single_action_space.n if discrete else envs.single_action_space.shape[0]
+    obs_dim = int(envs.single_observation_space.shape[0])
+    space = envs.single_action_space
+    num_actions = int(space.n) if discrete else int(space.shape[0])
     torch.manual_seed(cfg.seed)
     agent = ActorCritic(obs_dim, num_actions, cfg)
     optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=1e-5)

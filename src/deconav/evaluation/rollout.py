@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from deconav.agents.policy import PolicyController, is_model
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.errors import DecoNavError
@@ -15,14 +16,27 @@ from deconav.planners.base import Controller
 from deconav.planners.reactive import GoalSeeker
 
 OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
+OUTCOME_CODES = {v: k for k, v in OUTCOME_NAMES.items()}
 CONTROLLERS = {"goal-seeker": GoalSeeker}
 
 
 def make_controller(name: str, env: DecoNavEnv) -> Controller:
-    """A controller by name for ``env``; more kinds arrive with the planners and policies."""
+    """A controller for ``env``: a run directory or model file, or a controller name."""
+    if is_model(name):
+        policy = PolicyController(name)
+        policy.check_env(env.observation_space.shape[0], str(name))
+        return policy
     if name in CONTROLLERS:
         return CONTROLLERS[name](env.core)
-    raise DecoNavError(f"{name}: unknown controller; available: {', '.join(sorted(CONTROLLERS))}")
+    raise DecoNavError(
+        f"{name}: unknown controller; use a run directory, a model file, or one of: "
+        f"{', '.join(sorted(CONTROLLERS))}"
+    )
+
+
+def controller_env_options(name: str) -> dict[str, Any]:
+    """Env options a controller needs (a trained model fixes reward, actions and frames)."""
+    return PolicyController(name).env_options() if is_model(name) else {}
 
 
 @dataclass
@@ -75,6 +89,7 @@ def render_episode(
     out = Path(out)
     if out.suffix.lower() not in (".gif", ".png"):
         raise DecoNavError(f"{out}: --out must end in .gif or .png")
+    env_options = {**controller_env_options(controller), **env_options}
     env = DecoNavEnv(scenario, render_mode="rgb_array", **env_options)
     ctrl = make_controller(controller, env)
     if out.suffix.lower() == ".png":

@@ -1,0 +1,85 @@
+"""A trained PPO-family model as a :class:`~deconav.planners.base.Controller`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from deconav.agents import checkpoint as ckpt
+from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.networks import ActorCritic
+from deconav.errors import DecoNavError
+
+
+def model_path(path: str | Path) -> Path:
+    """``path`` itself if it is a file, else ``path/model.pt`` (a run directory)."""
+    path = Path(path)
+    return path / "model.pt" if path.is_dir() else path
+
+
+def is_model(path: str | Path) -> bool:
+    """Whether ``path`` names a model file or a run directory holding one."""
+    return model_path(path).is_file()
+
+
+class PolicyController:
+    """Drives the robot with a trained policy; greedy (argmax or mean) actions by default.
+
+    The policy sees only observations (lidar and robot state), never the map.
+
+    Args:
+        path: a run directory (its ``model.pt``) or a model file.
+        deterministic: greedy actions; False samples from the policy.
+        seed: seeds the sampling when ``deterministic`` is False.
+    """
+
+    def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
+        torch.set_num_threads(1)
+        self.path = model_path(path)
+        saved = ckpt.load(self.path, ckpt.MODEL_FORMAT)
+        self.config: PPOConfig = from_dict(saved["config"], self.path)
+        self.scenario: str = saved["scenario"]
+        self.obs_dim = int(saved["obs_dim"])
+        self.name = f"{self.config.algo} ({self.path})"
+        self.agent = ActorCritic(self.obs_dim, int(saved["num_actions"]), self.config)
+        try:
+            self.agent.load_state_dict(saved["model"])
+        except RuntimeError as exc:
+            first = str(exc).splitlines()[0]
+            raise DecoNavError(f"{self.path}: model: does not match its config ({first})") from None
+        self.agent.eval()
+        self.deterministic = deterministic
+        self._gen = torch.Generator().manual_seed(seed)
+
+    def env_options(self) -> dict[str, Any]:
+        """Env keyword arguments the model was trained with (reward, actions, frames, beams)."""
+        from deconav.agents.ppo import env_options
+
+        return env_options(self.config)
+
+    def check_env(self, obs_dim: int, source: str) -> None:
+        """Refuse an environment whose observations the model cannot read."""
+        if obs_dim != self.obs_dim:
+            raise DecoNavError(
+                f"{self.path}: obs_dim: the model reads {self.obs_dim} values per observation, "
+                f"{source} gives {obs_dim} (other beams or frame_stack?)"
+            )
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Actions for a ``(n, obs_dim)`` batch."""
+        with torch.no_grad():
+            head, _, _ = self.agent.policy(torch.as_tensor(obs, dtype=torch.float32))
+            if self.deterministic:
+                a = self.agent.greedy(head)
+            else:
+                a = self.agent.sample(head, self._gen)[0]
+        return a.numpy()
+
+    def reset(self, info: dict[str, Any]) -> None:
+        """Nothing to reset: the policy is memoryless (stacked frames come in ``obs``)."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        return self.act_batch(np.asarray(obs)[None])[0]

@@ -1,0 +1,197 @@
+"""``deconav bench train``: our PPO beside Stable-Baselines3's PPO, end to end, in the same run.
+
+Both learners get the same batched simulator (SB3 through :class:`SB3VecEnv`), the same scenario
+and reward, the same networks (separate 128-128 tanh actor and critic), the same ``num_envs``,
+``n_steps``, epochs, minibatch size, learning rate schedule, clipping, coefficients and reward
+scale, and one torch thread each. Two measurements:
+
+- throughput: env-steps/s of a fixed amount of training (target-KL early stopping off, so both do
+  every epoch), median of ``repeats``;
+- sample efficiency: greedy success on the same 100 held-out seeded episodes every
+  ``eval_every`` steps, over several seeds (learning curves).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import statistics
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from deconav.agents.config import PPOConfig, train_config
+from deconav.agents.ppo import env_options, train, training_seeds
+from deconav.envs.core import SUCCESS
+from deconav.envs.episodes import run_seeded_episodes
+from deconav.envs.vector_env import DecoNavVectorEnv
+
+
+def _config(steps: int, seed: int, **changes: Any) -> PPOConfig:
+    cfg = train_config(
+        "ppo-s", overrides={"total_steps": steps, "seed": seed, "tensorboard": False}
+    )
+    return dataclasses.replace(cfg, **changes)
+
+
+def ours_rate(scenario: str, steps: int, seed: int = 0) -> float:
+    """Steps/s from the first rollout to the end of the last update (as SB3's ``learn``)."""
+    import csv
+
+    cfg = _config(steps, seed, target_kl=None, eval_every=0, checkpoint_every=10**12)
+    with tempfile.TemporaryDirectory() as out:
+        train(scenario, cfg, out, progress=False)
+        with open(f"{out}/metrics.csv") as f:
+            return float(list(csv.DictReader(f))[-1]["steps_per_second"])
+
+
+def _sb3_model(scenario: str, cfg: PPOConfig):
+    from stable_baselines3 import PPO
+    from torch import nn
+
+    from deconav.agents.sb3_vec_env import SB3VecEnv
+
+    venv = DecoNavVectorEnv(scenario, cfg.num_envs, **env_options(cfg))
+    venv.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+    lr = cfg.lr
+    return PPO(
+        "MlpPolicy",
+        SB3VecEnv(venv, reward_scale=cfg.reward_scale),
+        learning_rate=(lambda f: f * lr) if cfg.anneal_lr else lr,
+        n_steps=cfg.n_steps,
+        batch_size=cfg.minibatch_size,
+        n_epochs=cfg.update_epochs,
+        gamma=cfg.gamma,
+        gae_lambda=cfg.gae_lambda,
+        clip_range=cfg.clip_coef,
+        ent_coef=cfg.ent_coef,
+        vf_coef=cfg.vf_coef,
+        max_grad_norm=cfg.max_grad_norm,
+        target_kl=cfg.target_kl,
+        policy_kwargs={
+            "net_arch": {"pi": list(cfg.hidden_sizes), "vf": list(cfg.hidden_sizes)},
+            "activation_fn": nn.Tanh,
+        },
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def sb3_rate(scenario: str, steps: int, seed: int = 0) -> float:
+    torch.set_num_threads(1)
+    cfg = _config(steps, seed, target_kl=None)
+    model = _sb3_model(scenario, cfg)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    return model.num_timesteps / (time.perf_counter() - t0)
+
+
+def _greedy_success(act, scenario: str, cfg: PPOConfig, seeds) -> float:
+    ev = run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
+    return ev.rate(SUCCESS)
+
+
+def ours_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tuple[int, float]]:
+    import csv
+
+    cfg = _config(steps, seed, eval_every=eval_every, checkpoint_every=10**12)
+    with tempfile.TemporaryDirectory() as out:
+        train(scenario, cfg, out, progress=False)
+        with open(f"{out}/metrics.csv") as f:
+            return [
+                (int(r["global_step"]), float(r["eval_success_rate"]))
+                for r in csv.DictReader(f)
+                if r["eval_success_rate"]
+            ]
+
+
+def sb3_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tuple[int, float]]:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(1)
+    cfg = _config(steps, seed)
+    model = _sb3_model(scenario, cfg)
+    seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+    curve: list[tuple[int, float]] = []
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return model.predict(obs, deterministic=True)[0]
+
+    class Every(BaseCallback):
+        last = 0
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self.num_timesteps - self.last >= eval_every:
+                self.last = self.num_timesteps
+                curve.append((self.num_timesteps, _greedy_success(act, scenario, cfg, seeds)))
+
+    model.learn(total_timesteps=steps, callback=Every())
+    if not curve or curve[-1][0] != model.num_timesteps:
+        curve.append((model.num_timesteps, _greedy_success(act, scenario, cfg, seeds)))
+    return curve
+
+
+def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
+    scenario = "env1-static"
+    rate_steps = 40_960 if quick else 163_840
+    repeats = 1 if quick else 3
+    curve_steps = 131_072 if quick else 409_600
+    seeds = [0] if quick else [0, 1, 2]
+    eval_every = 40_960
+    res: dict[str, Any] = {
+        "machine": {"cpu": platform.processor() or platform.machine(), "torch_threads": 1},
+        "date": time.strftime("%Y-%m-%d"),
+        "scenario": scenario,
+        "config": {
+            k: v
+            for k, v in _config(rate_steps, 0).to_dict().items()
+            if k in ("num_envs", "n_steps", "update_epochs", "num_minibatches", "hidden_sizes")
+        },
+    }
+    ours, theirs = [], []
+    for _ in range(repeats):  # interleaved, so both see the same machine load
+        ours.append(ours_rate(scenario, rate_steps))
+        if peer:
+            theirs.append(sb3_rate(scenario, rate_steps))
+    res["ours_steps_per_s"] = statistics.median(ours)
+    if peer:
+        res["sb3_steps_per_s"] = statistics.median(theirs)
+        res["ratio"] = res["ours_steps_per_s"] / res["sb3_steps_per_s"]
+    res["curves"] = {"ours": {}, "sb3": {}}
+    for s in seeds:
+        res["curves"]["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every)
+        if peer:
+            res["curves"]["sb3"][s] = sb3_curve(scenario, curve_steps, s, eval_every)
+    return res
+
+
+def format_table(res: dict[str, Any]) -> str:
+    lines = [
+        f"deconav bench train  ({res['date']}, {res['machine']['cpu']}, 1 torch thread)",
+        f"scenario {res['scenario']}, ppo-s, {res['config']}",
+        f"ours: {res['ours_steps_per_s']:,.0f} env-steps/s end to end",
+    ]
+    if "sb3_steps_per_s" in res:
+        lines.append(
+            f"Stable-Baselines3 PPO: {res['sb3_steps_per_s']:,.0f} env-steps/s; ours is "
+            f"{res['ratio']:.1f}x faster"
+        )
+    lines.append("greedy success on 100 held-out episodes (step: per seed):")
+    for who, curves in res["curves"].items():
+        for seed, curve in curves.items():
+            pts = "  ".join(f"{s // 1000}k:{p:.0%}" for s, p in curve)
+            lines.append(f"  {who:>4} seed {seed}: {pts}")
+    return "\n".join(lines)
+
+
+def main(as_json: bool = False, quick: bool = False, peer: bool = True) -> None:
+    res = run_train_bench(quick=quick, peer=peer)
+    print(json.dumps(res, indent=2) if as_json else format_table(res))

@@ -1,0 +1,115 @@
+"""Evaluate any controller on a fixed, seeded episode suite of a scenario.
+
+Episode ``k`` of the suite with seed ``S`` is the episode seeded ``S + k``: the same start, goal,
+obstacle motions and sensor noise for every controller. Learned policies run batched (one env per
+episode); per-episode controllers (scripted, planners) step a single env.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from deconav.agents.policy import PolicyController, is_model
+from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
+from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
+from deconav.envs.nav_env import DecoNavEnv
+from deconav.evaluation.rollout import OUTCOME_CODES, make_controller, run_episode
+from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
+
+
+@dataclass
+class Evaluation:
+    """A controller's results on a suite: per-episode arrays and the summary."""
+
+    scenario: str
+    controller: str
+    seed: int
+    episodes: EpisodeBatch
+    wall_time: float
+
+    def summary(self) -> dict[str, Any]:
+        """Rates with Wilson 95 % intervals, means with bootstrap 95 % intervals."""
+        ep = self.episodes
+        n = len(ep.outcome)
+        ok = ep.outcome == SUCCESS
+        succ = int(ok.sum())
+        path_ok = ep.path_length[ok]
+        return {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "episodes": n,
+            "seed": self.seed,
+            "success_rate": succ / n if n else 0.0,
+            "success_ci95": list(wilson_interval(succ, n)),
+            "collision_rate": ep.rate(COLLISION),
+            "timeout_rate": ep.rate(TIMEOUT),
+            "path_length_mean": _mean(path_ok),
+            "path_length_ci95": list(bootstrap_mean_ci(path_ok)),
+            "path_ratio_mean": None,  # needs the geodesic optimum L* (baselines issue)
+            "steps_mean": _mean(ep.steps[ok]),
+            "min_clearance_mean": _mean(ep.min_clearance),
+            "wall_time_s": self.wall_time,
+        }
+
+
+def _mean(x: np.ndarray) -> float | None:
+    return float(np.mean(x)) if len(x) else None
+
+
+def evaluate(
+    scenario: str, controller: str, episodes: int = 1000, seed: int = 0, max_batch: int = 256
+) -> Evaluation:
+    """Run ``controller`` (a run directory, model file or controller name) on the suite."""
+    seeds = range(seed, seed + episodes)
+    t0 = time.perf_counter()
+    if is_model(controller):
+        policy = PolicyController(controller)
+        opts = policy.env_options()
+        policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
+        batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
+    else:
+        batch = _run_one_by_one(scenario, controller, seeds)
+    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0)
+
+
+def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:
+    env = DecoNavEnv(scenario)
+    ctrl = make_controller(controller, env)
+    rows = []
+    for s in seeds:
+        obs, info = env.reset(seed=s)
+        start, goal = env.sim.pose[0].copy(), env.sim.goal[0].copy()
+        r = run_episode(env, ctrl, seed=s)
+        rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
+                     r.min_clearance, start, goal))  # fmt: skip
+    cols = list(zip(*rows, strict=True)) if rows else [[]] * 7
+    return EpisodeBatch(
+        np.asarray(list(seeds)),
+        np.asarray(cols[0], dtype=np.int64),
+        np.asarray(cols[1], dtype=np.int64),
+        np.asarray(cols[2], dtype=float),
+        np.asarray(cols[3], dtype=float),
+        np.asarray(cols[4], dtype=float),
+        np.asarray(cols[5], dtype=float).reshape(-1, 3),
+        np.asarray(cols[6], dtype=float).reshape(-1, 2),
+    )
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """A few human-readable lines."""
+    lo, hi = s["success_ci95"]
+    lines = [
+        f"{s['controller']} on {s['scenario']}: {s['episodes']} episodes (suite seed {s['seed']})",
+        f"  success   {s['success_rate']:6.1%}  (95% CI {lo:.1%} - {hi:.1%})",
+        f"  collision {s['collision_rate']:6.1%}",
+        f"  timeout   {s['timeout_rate']:6.1%}",
+    ]
+    if s["path_length_mean"] is not None and not math.isnan(s["path_length_mean"]):
+        lines.append(f"  path length of successes {s['path_length_mean']:.2f} m")
+    lines.append(f"  wall time {s['wall_time_s']:.2f} s")
+    return "\n".join(lines)
