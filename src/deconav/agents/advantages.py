@@ -114,6 +114,17 @@ def mix_advantages(
     return kappa * adv_old + lam * adv_new
 
 
-def gaussian_nll(mean: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Eq. 19: mean over j of (h_j - r_j)^2 / (2 v_j^2) + 0.5 log v_j^2, with logvar = log v^2."""
-    return ((mean - target).pow(2) * torch.exp(-logvar) * 0.5 + 0.5 * logvar).mean()
+def gaussian_nll(
+    mean: torch.Tensor, logvar: torch.Tensor, target: torch.Tensor, beta: float = 0.0
+) -> torch.Tensor:
+    """Eq. 19: mean over j of (h_j - r_j)^2 / (2 v_j^2) + 0.5 log v_j^2, with logvar = log v^2.
+
+    ``beta > 0`` weights each term by the detached ``(v_j^2)^beta`` (beta-NLL, Seitzer et al.
+    2022): the same minimiser, but a rare large reward (a collision) in a state predicted with a
+    small variance no longer produces a gradient of size error / v^2 that swamps the policy's.
+    ``beta = 0`` is eq. 19 exactly.
+    """
+    nll = (mean - target).pow(2) * torch.exp(-logvar) * 0.5 + 0.5 * logvar
+    if beta:
+        nll = nll * torch.exp(beta * logvar).detach()
+    return nll.mean()

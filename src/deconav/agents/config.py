@@ -107,6 +107,12 @@ class PPOConfig:
     """Heads on the actor's hidden layer predict the reward's mean and variance (eq. 18-19)."""
     aux_coef: float = 0.1
     """Coefficient of the auxiliary Gaussian NLL loss."""
+    aux_beta: float = 0.5
+    """beta-NLL weight of the auxiliary loss (0 = eq. 19 exactly; see
+    :func:`~deconav.agents.advantages.gaussian_nll`)."""
+    aux_feature_grad: float = 1.0
+    """Scale of the auxiliary loss's gradient into the actor's hidden layers (1 = the loss
+    shapes the policy's features fully, 0 = the heads learn on detached features)."""
     aux_to_policy: bool = True
     """Feed the detached predicted mean and std of every action to the action head."""
     aux_logvar_min: float = -10.0

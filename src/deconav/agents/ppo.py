@@ -46,7 +46,7 @@ from deconav.errors import DecoNavError
 
 def env_options(cfg: PPOConfig) -> dict[str, Any]:
     """Keyword arguments of the env that the config decides (the same for training and eval)."""
-    reward = {"preset": cfg.reward, "gamma": cfg.gamma, **cfg.reward_options}
+    reward = {"preset": cfg.reward, **cfg.reward_options}
     opts: dict[str, Any] = {
         "reward": reward,
         "action_type": cfg.action_type,
@@ -129,7 +129,7 @@ def train(
     num_actions = int(space.n) if discrete else int(space.shape[0])
     torch.manual_seed(cfg.seed)
     agent = ActorCritic(obs_dim, num_actions, cfg)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=1e-5)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=cfg.lr, eps=1e-5, fused=True)
     gen = torch.Generator().manual_seed(cfg.seed)
 
     # -- rollout storage, preallocated ---------------------------------------------------------
@@ -165,7 +165,6 @@ def train(
     bar = Progress(cfg.total_steps, global_step, f"{cfg.algo} {scenario_label(scenario)}", progress)
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     interrupted = _Interrupt()
-    last_ckpt_step, last_eval_step = global_step, global_step
     start_time, start_step = time.perf_counter(), global_step
     wall_offset = float(state["wall_time"]) if state is not None else 0.0
     final_eval = None
@@ -189,6 +188,9 @@ def train(
         )
 
     calls = 0
+    # Adam's second moments decay into denormals, which are 10x slower; restored afterwards
+    # because the flag is process-wide.
+    torch.set_flush_denormal(True)
     try:
         with interrupted:
             while global_step < cfg.total_steps:
@@ -203,11 +205,12 @@ def train(
                     group["lr"] = lr
 
                 # -- 1. rollout ------------------------------------------------------------
+                t_rollout = time.perf_counter()
                 ep_returns, ep_lengths, ep_outcomes = [], [], []
                 terms_sum[:] = 0.0
                 for t in range(T):
                     obs_buf[t] = next_obs
-                    with torch.no_grad():
+                    with torch.inference_mode():
                         head, _, _ = agent.policy(next_obs)
                         action, logp = agent.sample(head, gen)
                         v, v_ca = agent.values(next_obs)
@@ -247,6 +250,7 @@ def train(
                 recent.extend(zip(ep_returns, ep_outcomes, strict=True))
 
                 # -- 2. advantages ---------------------------------------------------------
+                t_update = time.perf_counter()
                 with torch.no_grad():
                     last_v, last_v_ca = agent.values(next_obs)
                 trunc_mask = done_buf & ~term_buf
@@ -308,7 +312,7 @@ def train(
                         aux_loss = torch.zeros(())
                         if cfg.aux:
                             mean, logvar = agent.aux_for_actions(h, aux, b_act[mb])
-                            aux_loss = gaussian_nll(mean, logvar, b_rew[mb])
+                            aux_loss = gaussian_nll(mean, logvar, b_rew[mb], cfg.aux_beta)
                         ent = entropy.mean()
                         loss = (
                             pg_loss
@@ -331,7 +335,8 @@ def train(
                     epochs_done += 1
 
                 # -- 4. log, evaluate, checkpoint ------------------------------------------
-                elapsed = time.perf_counter() - start_time
+                now = time.perf_counter()
+                elapsed = now - start_time
                 var_ret = float(b_ret.var())
                 row: dict[str, Any] = {
                     "iteration": iteration,
@@ -339,6 +344,8 @@ def train(
                     "wall_time": wall_offset + elapsed,
                     "steps_per_second": (global_step - start_step) / max(elapsed, 1e-9),
                     "lr": lr,
+                    "rollout_seconds": t_update - t_rollout,
+                    "update_seconds": now - t_update,
                     "epochs_done": epochs_done,
                     "explained_variance": (
                         1.0 - float((b_ret - b_val).var()) / var_ret
@@ -361,8 +368,8 @@ def train(
                     ),
                 }
                 finished = global_step >= cfg.total_steps
-                if finished or (cfg.eval_every and global_step - last_eval_step >= cfg.eval_every):
-                    last_eval_step = global_step
+                before = global_step - T * N
+                if finished or _crossed(before, global_step, cfg.eval_every):
                     final_eval = evaluate(agent, sc, cfg, eval_seeds)
                     row.update(_eval_row(final_eval))
                     bar.message(
@@ -372,12 +379,12 @@ def train(
                     )
                 log.write(row)
                 bar.update(global_step, _status(row, recent))
-                if finished or global_step - last_ckpt_step >= cfg.checkpoint_every:
-                    last_ckpt_step = global_step
+                if finished or _crossed(before, global_step, cfg.checkpoint_every):
                     save_checkpoint()
             if global_step < cfg.total_steps:  # interrupted or max_iterations reached
                 save_checkpoint()
     finally:
+        torch.set_flush_denormal(False)
         bar.close()
         log.close()
 
@@ -389,6 +396,11 @@ def train(
         final_eval,
         wall_offset + time.perf_counter() - start_time,
     )
+
+
+def _crossed(before: int, now: int, every: int) -> bool:
+    """Whether a multiple of ``every`` lies in (before, now] (stateless, so resume agrees)."""
+    return every > 0 and now // every > before // every
 
 
 def _value_loss(v: torch.Tensor, ret: torch.Tensor, old: torch.Tensor, cfg: PPOConfig):

@@ -10,7 +10,8 @@ from typing import Any
 
 #: Columns of ``metrics.csv``, one row per PPO iteration (blank where nothing was measured).
 METRIC_COLUMNS = (
-    "iteration", "global_step", "wall_time", "steps_per_second", "lr",
+    "iteration", "global_step", "wall_time", "steps_per_second", "rollout_seconds",
+    "update_seconds", "lr",
     "loss", "policy_loss", "value_loss", "ca_value_loss", "aux_loss", "entropy", "approx_kl",
     "clip_fraction", "explained_variance", "epochs_done",
     "episodes", "episode_return", "episode_length", "success_rate", "collision_rate",

@@ -22,6 +22,9 @@ As printed, eq. 11-12 use ``d(s') - d(s)``, which pays for moving *away* from th
 potential form fixes that and provably keeps the optimal policy. With ``terminal_potential_zero``
 (default) ``Phi = 0`` at terminal states, which is what the proof needs in episodic tasks.
 Truncation is not terminal: the potential there is the usual one.
+
+The shaping discount defaults to 1: ``F = Phi(s') - Phi(s)``, so the shaping terms of an episode
+sum to ``-Phi(s_0)`` whatever the policy does; see :attr:`RewardConfig.gamma` for why not 0.99.
 """
 
 from __future__ import annotations
@@ -59,8 +62,12 @@ class RewardConfig:
     """Heading errors below this count as this (eq. 12's pi/4)."""
     clearance_window: float = 1.0
     """Clearance is capped here (eq. 13's 1 m, a 2 m diameter window)."""
-    gamma: float = 0.99
-    """Discount in ``gamma * Phi(s') - Phi(s)``; set it to the agent's discount."""
+    gamma: float = 1.0
+    """Discount in ``gamma * Phi(s') - Phi(s)``. 1 (the paper's plain differences) by default:
+    with gamma < 1 and the negative distance potential, standing still pays
+    ``(1 - gamma) * |Phi|`` a step (+0.3 at 3 m with c_progress 10, twice the step penalty), and
+    PPO-S learns to stay in place in env2 (measured: 0 % success in 2 M steps). Set it to the
+    agent's discount for exact Ng-Harada-Russell policy invariance under discounting."""
     terminal_potential_zero: bool = True
     """Take ``Phi = 0`` at terminal states (needed for policy invariance in episodic tasks)."""
 
