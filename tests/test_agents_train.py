@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -249,3 +250,18 @@ def test_sb3_ppo_runs_on_the_batched_env():
         infos_seen += [i for i, d in zip(infos, dones, strict=True) if d]
     assert infos_seen and all(i["TimeLimit.truncated"] for i in infos_seen)
     assert all(i["terminal_observation"].shape == venv.observation_space.shape for i in infos_seen)
+
+
+def test_eval_report_has_rates_curve_and_command(tmp_path, capsys):
+    out = tmp_path / "run"
+    train("env1-static", tiny("ppo-s", steps=512), out, progress=False)
+    report = tmp_path / "report.md"
+    code = cli_main(
+        ["eval", "env1-static", str(out), "--episodes", "20", "--report", str(report), "--json"]
+    )
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    text = report.read_text()
+    assert f"| success | {100 * summary['success_rate']:.1f} %" in text
+    assert "Wilson" in text and "deconav eval env1-static" in text
+    assert (tmp_path / "report-curve.png").is_file()

@@ -79,6 +79,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     result = evaluate(args.scenario, args.controller, episodes=args.episodes, seed=args.seed)
     summary = result.summary()
+    if args.report:
+        from deconav.evaluation.report import write_report
+
+        command = (
+            f"deconav eval {args.scenario} {args.controller} --episodes {args.episodes} "
+            f"--seed {args.seed} --report {args.report}"
+        )
+        write_report(result, args.report, command)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -140,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
     e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--report", metavar="FILE.md", help="also write a Markdown report")
     e.set_defaults(func=_cmd_eval)
 
     r = sub.add_parser("render", help="draw one episode of a controller to a GIF or PNG")

@@ -49,18 +49,30 @@ def ours_rate(scenario: str, steps: int, seed: int = 0) -> float:
             return float(list(csv.DictReader(f))[-1]["steps_per_second"])
 
 
-def _sb3_model(scenario: str, cfg: PPOConfig):
+def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
+    """SB3 PPO on our batched env (``batched``) or, as an SB3 user would set it up, on a
+    ``DummyVecEnv`` of single Gymnasium envs (``dummy``)."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
     from torch import nn
 
     from deconav.agents.sb3_vec_env import SB3VecEnv
+    from deconav.envs.nav_env import DecoNavEnv
 
-    venv = DecoNavVectorEnv(scenario, cfg.num_envs, **env_options(cfg))
-    venv.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+    if vec == "batched":
+        venv = DecoNavVectorEnv(scenario, cfg.num_envs, **env_options(cfg))
+        venv.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+        env = SB3VecEnv(venv, reward_scale=cfg.reward_scale)
+    else:
+        env = make_vec_env(
+            DecoNavEnv, cfg.num_envs, seed=cfg.seed,
+            env_kwargs={"scenario": scenario, **env_options(cfg)},
+        )  # fmt: skip
+        env = _ScaledReward(env, cfg.reward_scale)  # the same fixed scale as ours
     lr = cfg.lr
     return PPO(
         "MlpPolicy",
-        SB3VecEnv(venv, reward_scale=cfg.reward_scale),
+        env,
         learning_rate=(lambda f: f * lr) if cfg.anneal_lr else lr,
         n_steps=cfg.n_steps,
         batch_size=cfg.minibatch_size,
@@ -82,10 +94,24 @@ def _sb3_model(scenario: str, cfg: PPOConfig):
     )
 
 
-def sb3_rate(scenario: str, steps: int, seed: int = 0) -> float:
+def _ScaledReward(venv, scale: float):
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class ScaledReward(VecEnvWrapper):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, reward, done, infos = self.venv.step_wait()
+            return obs, reward * scale, done, infos
+
+    return ScaledReward(venv)
+
+
+def sb3_rate(scenario: str, steps: int, seed: int = 0, vec: str = "batched") -> float:
     torch.set_num_threads(1)
     cfg = _config(steps, seed, target_kl=None)
-    model = _sb3_model(scenario, cfg)
+    model = _sb3_model(scenario, cfg, vec)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     return model.num_timesteps / (time.perf_counter() - t0)
@@ -156,15 +182,18 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
             if k in ("num_envs", "n_steps", "update_epochs", "num_minibatches", "hidden_sizes")
         },
     }
-    ours, theirs = [], []
-    for _ in range(repeats):  # interleaved, so both see the same machine load
+    ours, theirs, dummy = [], [], []
+    for _ in range(repeats):  # interleaved, so all see the same machine load
         ours.append(ours_rate(scenario, rate_steps))
         if peer:
-            theirs.append(sb3_rate(scenario, rate_steps))
+            theirs.append(sb3_rate(scenario, rate_steps, vec="batched"))
+            dummy.append(sb3_rate(scenario, rate_steps, vec="dummy"))
     res["ours_steps_per_s"] = statistics.median(ours)
     if peer:
-        res["sb3_steps_per_s"] = statistics.median(theirs)
-        res["ratio"] = res["ours_steps_per_s"] / res["sb3_steps_per_s"]
+        res["sb3_dummy_vec_env_steps_per_s"] = statistics.median(dummy)
+        res["ratio_vs_sb3_dummy_vec_env"] = res["ours_steps_per_s"] / statistics.median(dummy)
+        res["sb3_on_our_batched_env_steps_per_s"] = statistics.median(theirs)
+        res["ratio_vs_sb3_on_our_batched_env"] = res["ours_steps_per_s"] / statistics.median(theirs)
     res["curves"] = {"ours": {}, "sb3": {}}
     for s in seeds:
         res["curves"]["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every)
@@ -179,11 +208,15 @@ def format_table(res: dict[str, Any]) -> str:
         f"scenario {res['scenario']}, ppo-s, {res['config']}",
         f"ours: {res['ours_steps_per_s']:,.0f} env-steps/s end to end",
     ]
-    if "sb3_steps_per_s" in res:
-        lines.append(
-            f"Stable-Baselines3 PPO: {res['sb3_steps_per_s']:,.0f} env-steps/s; ours is "
-            f"{res['ratio']:.1f}x faster"
-        )
+    if "sb3_dummy_vec_env_steps_per_s" in res:
+        lines += [
+            f"SB3 PPO, DummyVecEnv of Gymnasium envs (the usual SB3 setup): "
+            f"{res['sb3_dummy_vec_env_steps_per_s']:,.0f} env-steps/s; ours is "
+            f"{res['ratio_vs_sb3_dummy_vec_env']:.1f}x faster",
+            f"SB3 PPO on our batched env: {res['sb3_on_our_batched_env_steps_per_s']:,.0f} "
+            f"env-steps/s; ours is {res['ratio_vs_sb3_on_our_batched_env']:.1f}x faster "
+            "(same update FLOPs: the gap is rollout overhead)",
+        ]
     lines.append("greedy success on 100 held-out episodes (step: per seed):")
     for who, curves in res["curves"].items():
         for seed, curve in curves.items():

@@ -19,6 +19,7 @@ from deconav.envs.reward import RewardConfig, base_reward, potential_terms, rewa
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
+from deconav.sim.geodesic import GeodesicField
 
 #: Outcome codes in ``info["outcome"]``.
 RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
@@ -51,7 +52,11 @@ def env_config(
     unknown = set(values) - set(EnvConfig.__dataclass_fields__)
     if unknown:
         raise ConfigError(None, sorted(unknown)[0], "unknown environment option")
-    rcfg = reward_config(reward if reward is not None else scenario.reward, scenario.source)
+    rcfg = (
+        reward_config(scenario.reward, scenario.source)
+        if reward is None
+        else reward_config(reward, "reward options")
+    )
     values.pop("reward", None)
     cfg = EnvConfig(reward=rcfg, **values)
     if cfg.action_type not in ("discrete", "continuous"):
@@ -108,6 +113,12 @@ class NavCore:
         )
 
         n = num_envs
+        self.geodesic = None
+        if cfg.reward.shaping and cfg.reward.progress_metric == "geodesic":
+            self.geodesic = GeodesicField(
+                world.grid, robot.collision_radius, cfg.reward.geodesic_resolution
+            )
+            self.geodesic_maps = np.zeros((n, *self.geodesic.shape), dtype=np.float32)
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self.prev_cmd = np.zeros((n, 2))
         self.phi = np.zeros((n, 3))  # potentials of the current state, by term
@@ -165,15 +176,31 @@ class NavCore:
         self.sim.reset(mask)
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         self.prev_cmd[rows] = 0.0
+        if self.geodesic is not None:
+            for i in rows:
+                self.geodesic_maps[i] = self.geodesic.compute(*self.sim.goal[i])
         self.ep_return[rows] = 0.0
         self.ep_length[rows] = 0
         self.phi[rows] = self._potentials(rows)
         self._fill_frames(rows)
 
+    def goal_distance_for_reward(self, rows: np.ndarray | slice) -> np.ndarray:
+        """The distance in the progress potential: straight-line, or geodesic if configured."""
+        s = self.sim
+        if self.geodesic is None:
+            return s.goal_dist[rows]
+        which = np.arange(self.num_envs)[rows]
+        return self.geodesic.lookup_many(
+            self.geodesic_maps, which, s.pose[rows, 0], s.pose[rows, 1]
+        ).astype(np.float64)
+
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
         s = self.sim
         terms = potential_terms(
-            self.config.reward, s.goal_dist[rows], s.heading_err[rows], s.clearance[rows]
+            self.config.reward,
+            self.goal_distance_for_reward(rows),
+            s.heading_err[rows],
+            s.clearance[rows],
         )
         return np.stack(terms, axis=-1)
 
@@ -221,7 +248,8 @@ class NavCore:
 
     def get_state(self) -> dict[str, np.ndarray]:
         """Copies of every array that changes while stepping (restore with :meth:`set_state`)."""
-        state = {f"core.{k}": getattr(self, k).copy() for k in self._CORE_STATE}
+        names = self._CORE_STATE + (("geodesic_maps",) if self.geodesic is not None else ())
+        state = {f"core.{k}": getattr(self, k).copy() for k in names}
         state.update({f"sim.{k}": getattr(self.sim, k).copy() for k in self._SIM_STATE})
         return state
 

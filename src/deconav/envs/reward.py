@@ -54,6 +54,12 @@ class RewardConfig:
     """Master switch for the potential terms (off = plain eq. 10, the paper's ``PPO``)."""
     c_progress: float = 10.0
     """Weight of the goal-distance potential, per metre (eq. 11); 0 switches it off."""
+    progress_metric: str = "euclidean"
+    """Distance in the potential of eq. 11: ``euclidean`` (the paper's straight line) or
+    ``geodesic`` (shortest drivable path on the static map, by fast marching: no local minima
+    behind walls). The policy never sees it; it only shapes the reward."""
+    geodesic_resolution: float = 0.05
+    """Cell size (m) of the fast-marching grid for the geodesic metric."""
     c_heading: float = 1.0
     """Weight of the heading potential, per radian (eq. 12); 0 switches it off."""
     c_clearance: float = 1.0
@@ -100,6 +106,10 @@ def reward_config(spec: str | Mapping[str, Any] | RewardConfig | None, source: s
     for k, v in values.items():
         if k not in names:
             raise ConfigError(source, f"reward.{k}", f"unknown field; known: {', '.join(names)}")
+        if k == "progress_metric":
+            if v not in ("euclidean", "geodesic"):
+                raise ConfigError(source, f"reward.{k}", f"use euclidean or geodesic, got {v!r}")
+            continue
         expect_bool = isinstance(names[k].default, bool)
         if expect_bool != isinstance(v, bool) or not isinstance(v, (bool, int, float)):
             kind = "true or false" if expect_bool else "a number"

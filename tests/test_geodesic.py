@@ -1,0 +1,96 @@
+"""Geodesic distance fields, and the reward terms that use them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from deconav.envs.core import NavCore
+from deconav.sim.geodesic import GeodesicField
+from deconav.sim.grid import OccupancyGrid, rasterize
+
+
+def room_with_wall() -> OccupancyGrid:
+    """A 4 m x 4 m room with a wall from (0, -2) up to (0, 1): the way round is over its top."""
+    shapes = [
+        {"type": "rectangle", "center": [0.0, 2.05], "size": [4.2, 0.1]},
+        {"type": "rectangle", "center": [0.0, -2.05], "size": [4.2, 0.1]},
+        {"type": "rectangle", "center": [2.05, 0.0], "size": [0.1, 4.2]},
+        {"type": "rectangle", "center": [-2.05, 0.0], "size": [0.1, 4.2]},
+        {"type": "rectangle", "center": [0.0, -0.5], "size": [0.1, 3.0]},
+    ]
+    return rasterize((-2.1, -2.1, 2.1, 2.1), 0.025, shapes)
+
+
+def around_wall_top(start, corner=(-0.05, 1.0), r=0.2) -> float:
+    """Shortest path from ``start`` (left of and below the wall top) to its mirror image across
+    x = 0, around the wall's inflated top (a stadium cap of radius r over the 0.1 m thick end):
+    a tangent to the left corner's circle, the arc up to its top, across the 0.1 m top edge, and
+    the mirror image of the same on the right."""
+    d = math.dist(start, corner)
+    tangent = math.sqrt(d * d - r * r)
+    to_start = math.atan2(start[1] - corner[1], start[0] - corner[0]) % (2 * math.pi)
+    touch = to_start - math.acos(r / d)  # the tangent point on the far (west) side
+    arc = r * (touch - math.pi / 2)
+    return 2 * (tangent + arc) + 2 * abs(corner[0])
+
+
+def test_open_room_distance_is_straight_line():
+    grid = room_with_wall()
+    field = GeodesicField(grid, clearance=0.2, resolution=0.025)
+    d = field.compute(1.0, 1.5)
+    pts = np.array([[1.0, -1.5], [1.5, 0.0], [0.6, 1.7]])
+    expect = np.hypot(pts[:, 0] - 1.0, pts[:, 1] - 1.5)
+    got = field.lookup(d, pts[:, 0], pts[:, 1])
+    assert got == pytest.approx(expect, rel=0.01, abs=0.02)
+
+
+def test_detour_around_a_wall_matches_the_analytic_path():
+    grid = room_with_wall()
+    start, goal = (-1.0, -1.0), (1.0, -1.0)
+    exact = around_wall_top(start)  # 4.998 m
+    field = GeodesicField(grid, clearance=0.2, resolution=0.025)
+    got = float(field.lookup(field.compute(*goal), np.array([start[0]]), np.array([start[1]]))[0])
+    straight = math.dist(start, goal)
+    assert got > straight + 1.5  # the straight line is blocked
+    # First-order fast marching on a 2.5 cm grid: within 2 % (about 3 cells).
+    assert got == pytest.approx(exact, rel=0.02)
+
+
+def test_unreachable_region_is_infinite():
+    grid = rasterize(
+        (-1.0, -1.0, 1.0, 1.0),
+        0.025,
+        [{"type": "rectangle", "center": [0.0, 0.0], "size": [0.1, 2.0]}],  # splits the room
+    )
+    field = GeodesicField(grid, clearance=0.2, resolution=0.05)
+    d = field.compute(-0.5, 0.0)
+    assert np.isfinite(field.lookup(d, np.array([-0.6]), np.array([0.5]))).all()
+    assert np.isinf(field.lookup(d, np.array([0.6]), np.array([0.5]))).all()
+
+
+def test_geodesic_progress_potential_uses_the_path_not_the_line():
+    core = NavCore("env2-static", 16, seed=0, reward={"progress_metric": "geodesic"})
+    core.reset()
+    geo = core.goal_distance_for_reward(slice(None))
+    euclid = core.sim.goal_dist
+    assert (geo >= euclid - 0.05).all()  # a path is never shorter than the straight line
+    assert (geo > euclid + 0.3).any()  # and in the maze it is often much longer
+    phi = core.phi[:, 0]
+    assert phi == pytest.approx(-core.config.reward.c_progress * geo)
+
+
+def test_standing_still_earns_no_shaping_by_default():
+    """With gamma < 1 a negative potential pays (1 - gamma) |Phi| a step for doing nothing."""
+    core = NavCore("env1-static", 8, seed=0)
+    core.reset()
+    out = core.step(np.full(8, 2))  # v = 0, w = 0
+    shaping = out["reward_progress"] + out["reward_heading"] + out["reward_clearance"]
+    assert shaping == pytest.approx(np.zeros(8), abs=1e-9)
+    assert out["reward"] == pytest.approx(np.full(8, -0.15))
+    paid = NavCore("env1-static", 8, seed=0, reward={"gamma": 0.99})
+    paid.reset()
+    out = paid.step(np.full(8, 2))
+    assert (out["reward_progress"] > 0).all()  # the exploit the default avoids
