@@ -56,13 +56,14 @@ def plot(curves: dict, path: Path, title: str) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for algo, runs in curves.items():
         for ax, key, scale in ((axes[0], "episode_return", 1.0), (axes[1], "eval_success", 100.0)):
-            grid = np.linspace(0, min(r[key][-1][0] for r in runs.values()), 60)
+            lo = max(r[key][0][0] for r in runs.values())
+            grid = np.linspace(lo, min(r[key][-1][0] for r in runs.values()), 60)
             ys = np.array(
                 [np.interp(grid, *np.array(r[key], dtype=float).T) * scale for r in runs.values()]
             )
             line = ax.plot(grid, ys.mean(0), label=f"{algo} ({len(ys)} seeds)")[0]
             ax.fill_between(grid, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.15)
-    axes[0].set(xlabel="environment steps", ylabel="training episode return")
+    axes[0].set(xlabel="environment steps", ylabel="training episode return\n(ppo: eq. 10 only)")
     axes[1].set(xlabel="environment steps", ylabel="greedy success (%)", ylim=(0, 102))
     for ax in axes:
         ax.grid(alpha=0.3)

@@ -82,7 +82,8 @@ def test_scripted_episode_terms_match_hand_computation(room):
         steps += 1
         pose = info["pose"]
         outcome = info["outcome"]
-        nxt = (0.0, 0.0, 0.0) if terminated else hand_potentials(cfg, pose, goal)
+        zero = terminated and cfg.terminal_potential_zero
+        nxt = (0.0, 0.0, 0.0) if zero else hand_potentials(cfg, pose, goal)
         expect = [cfg.gamma * n - p for n, p in zip(nxt, phi, strict=True)]
         assert info["reward_progress"] == pytest.approx(expect[0], abs=1e-6)
         assert info["reward_heading"] == pytest.approx(expect[1], abs=1e-6)
@@ -128,6 +129,23 @@ def test_collision_penalty_and_terminal_potential(room):
     assert info["reward_base"] == -30.0
     # Phi(terminal) = 0, so the progress term is +c_r * d(s) of the last state.
     assert info["reward_progress"] == pytest.approx(10.0 * info["goal_distance"], rel=0.05)
+
+
+def test_default_collision_pays_no_potential_bonus(room):
+    """By default the potential is kept at terminal states: the last step pays only the progress
+    of that step, so crashing is never a way to cash in the remaining distance."""
+    env = room()
+    env.reset(seed=1)
+    env.core.sim.pose[0, 2] = math.pi / 2
+    env.core.phi[0] = env.core._potentials(slice(0, 1))[0]
+    for _ in range(200):
+        _, reward, terminated, _, info = env.step(FORWARD)
+        if terminated:
+            break
+    assert info["outcome"] == 2
+    assert abs(info["reward_progress"]) <= 10.0 * 0.22 * 0.2 + 1e-9  # one step's worth at most
+    assert reward == pytest.approx(-30.0 + info["reward_progress"] + info["reward_heading"]
+                                   + info["reward_clearance"])  # fmt: skip
 
 
 def test_truncation_is_not_terminal_and_has_no_bonus(room):

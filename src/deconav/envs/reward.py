@@ -19,12 +19,12 @@ Shaping (Ng, Harada and Russell 1999): ``F = gamma * Phi(s') - Phi(s)`` with
   keeping away from obstacles is rewarded.
 
 As printed, eq. 11-12 use ``d(s') - d(s)``, which pays for moving *away* from the goal; the
-potential form fixes that and provably keeps the optimal policy. With ``terminal_potential_zero``
-(default) ``Phi = 0`` at terminal states, which is what the proof needs in episodic tasks.
+potential form fixes that. Defaults: shaping discount 1 (``F = Phi(s') - Phi(s)``, the paper's
+plain differences) and the potential kept at terminal states, so the shaping terms of an episode
+sum to ``Phi(s_T) - Phi(s_0)``: the progress made, nothing for standing still, no bonus for
+ending an episode. ``gamma`` = the agent's discount with ``terminal_potential_zero`` gives exact
+Ng-Harada-Russell invariance instead; see the two fields for what each choice costs.
 Truncation is not terminal: the potential there is the usual one.
-
-The shaping discount defaults to 1: ``F = Phi(s') - Phi(s)``, so the shaping terms of an episode
-sum to ``-Phi(s_0)`` whatever the policy does; see :attr:`RewardConfig.gamma` for why not 0.99.
 """
 
 from __future__ import annotations
@@ -74,8 +74,11 @@ class RewardConfig:
     ``(1 - gamma) * |Phi|`` a step (+0.3 at 3 m with c_progress 10, twice the step penalty), and
     PPO-S learns to stay in place in env2 (measured: 0 % success in 2 M steps). Set it to the
     agent's discount for exact Ng-Harada-Russell policy invariance under discounting."""
-    terminal_potential_zero: bool = True
-    """Take ``Phi = 0`` at terminal states (needed for policy invariance in episodic tasks)."""
+    terminal_potential_zero: bool = False
+    """Take ``Phi = 0`` at terminal states. Pair it with ``gamma`` = the agent's discount for
+    exact policy invariance; with ``gamma = 1`` it would pay ``c_progress * distance`` back on a
+    collision (a crash bonus that made PPO-SC crash on purpose, measured), so it is off by
+    default and the shaping is the progress made: ``Phi(s_T) - Phi(s_0)`` over an episode."""
 
 
 PRESETS: dict[str, dict[str, Any]] = {
