@@ -265,3 +265,21 @@ def test_eval_report_has_rates_curve_and_command(tmp_path, capsys):
     assert f"| success | {100 * summary['success_rate']:.1f} %" in text
     assert "Wilson" in text and "deconav eval env1-static" in text
     assert (tmp_path / "report-curve.png").is_file()
+
+
+def test_continuous_ppo_trains_and_acts_within_limits(tmp_path):
+    out = tmp_path / "run"
+    cfg = tiny("ppo-s", steps=512, action_type="continuous")
+    train("env1-static", cfg, out, progress=False)
+    policy = PolicyController(out)
+    env = DecoNavEnv("env1-static", **policy.env_options())
+    assert env.action_space.shape == (2,)
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        action = policy.act(obs, info)
+        assert env.action_space.contains(action.astype(np.float32))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    saved = torch.load(out / "model.pt", weights_only=True)
+    assert "log_std" in saved["model"]

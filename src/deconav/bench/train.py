@@ -38,11 +38,15 @@ def _config(steps: int, seed: int, **changes: Any) -> PPOConfig:
     return dataclasses.replace(cfg, **changes)
 
 
-def ours_rate(scenario: str, steps: int, seed: int = 0) -> float:
+#: A configuration for throughput: many environments, short rollouts, few epochs.
+THROUGHPUT = {"num_envs": 256, "n_steps": 32, "update_epochs": 4, "num_minibatches": 4}
+
+
+def ours_rate(scenario: str, steps: int, seed: int = 0, **changes: Any) -> float:
     """Steps/s from the first rollout to the end of the last update (as SB3's ``learn``)."""
     import csv
 
-    cfg = _config(steps, seed, target_kl=None, eval_every=0, checkpoint_every=10**12)
+    cfg = _config(steps, seed, target_kl=None, eval_every=0, checkpoint_every=10**12, **changes)
     with tempfile.TemporaryDirectory() as out:
         train(scenario, cfg, out, progress=False)
         with open(f"{out}/metrics.csv") as f:
@@ -108,9 +112,11 @@ def _ScaledReward(venv, scale: float):
     return ScaledReward(venv)
 
 
-def sb3_rate(scenario: str, steps: int, seed: int = 0, vec: str = "batched") -> float:
+def sb3_rate(
+    scenario: str, steps: int, seed: int = 0, vec: str = "batched", **changes: Any
+) -> float:
     torch.set_num_threads(1)
-    cfg = _config(steps, seed, target_kl=None)
+    cfg = _config(steps, seed, target_kl=None, **changes)
     model = _sb3_model(scenario, cfg, vec)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
@@ -182,18 +188,22 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
             if k in ("num_envs", "n_steps", "update_epochs", "num_minibatches", "hidden_sizes")
         },
     }
-    ours, theirs, dummy = [], [], []
-    for _ in range(repeats):  # interleaved, so all see the same machine load
-        ours.append(ours_rate(scenario, rate_steps))
+    for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
+        ours, theirs, dummy = [], [], []
+        for _ in range(repeats):  # interleaved, so all see the same machine load
+            ours.append(ours_rate(scenario, rate_steps, **changes))
+            if peer:
+                theirs.append(sb3_rate(scenario, rate_steps, vec="batched", **changes))
+                dummy.append(sb3_rate(scenario, rate_steps, vec="dummy", **changes))
+        rates: dict[str, Any] = {"changes": changes, "ours": statistics.median(ours)}
         if peer:
-            theirs.append(sb3_rate(scenario, rate_steps, vec="batched"))
-            dummy.append(sb3_rate(scenario, rate_steps, vec="dummy"))
-    res["ours_steps_per_s"] = statistics.median(ours)
-    if peer:
-        res["sb3_dummy_vec_env_steps_per_s"] = statistics.median(dummy)
-        res["ratio_vs_sb3_dummy_vec_env"] = res["ours_steps_per_s"] / statistics.median(dummy)
-        res["sb3_on_our_batched_env_steps_per_s"] = statistics.median(theirs)
-        res["ratio_vs_sb3_on_our_batched_env"] = res["ours_steps_per_s"] / statistics.median(theirs)
+            rates["sb3_dummy_vec_env"] = statistics.median(dummy)
+            rates["sb3_on_our_batched_env"] = statistics.median(theirs)
+            rates["ratio_vs_sb3_dummy_vec_env"] = rates["ours"] / rates["sb3_dummy_vec_env"]
+            rates["ratio_vs_sb3_on_our_batched_env"] = (
+                rates["ours"] / rates["sb3_on_our_batched_env"]
+            )
+        res.setdefault("rates", {})[key] = rates
     res["curves"] = {"ours": {}, "sb3": {}}
     for s in seeds:
         res["curves"]["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every)
@@ -205,18 +215,17 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
 def format_table(res: dict[str, Any]) -> str:
     lines = [
         f"deconav bench train  ({res['date']}, {res['machine']['cpu']}, 1 torch thread)",
-        f"scenario {res['scenario']}, ppo-s, {res['config']}",
-        f"ours: {res['ours_steps_per_s']:,.0f} env-steps/s end to end",
+        f"scenario {res['scenario']}, ppo-s, defaults {res['config']}",
     ]
-    if "sb3_dummy_vec_env_steps_per_s" in res:
-        lines += [
-            f"SB3 PPO, DummyVecEnv of Gymnasium envs (the usual SB3 setup): "
-            f"{res['sb3_dummy_vec_env_steps_per_s']:,.0f} env-steps/s; ours is "
-            f"{res['ratio_vs_sb3_dummy_vec_env']:.1f}x faster",
-            f"SB3 PPO on our batched env: {res['sb3_on_our_batched_env_steps_per_s']:,.0f} "
-            f"env-steps/s; ours is {res['ratio_vs_sb3_on_our_batched_env']:.1f}x faster "
-            "(same update FLOPs: the gap is rollout overhead)",
-        ]
+    for key, r in res["rates"].items():
+        lines.append(f"{key} config {r['changes'] or ''}: ours {r['ours']:,.0f} env-steps/s")
+        if "sb3_dummy_vec_env" in r:
+            lines += [
+                f"  SB3 PPO on a DummyVecEnv of Gymnasium envs (the usual SB3 setup): "
+                f"{r['sb3_dummy_vec_env']:,.0f}; ours is {r['ratio_vs_sb3_dummy_vec_env']:.1f}x",
+                f"  SB3 PPO on our batched env: {r['sb3_on_our_batched_env']:,.0f}; ours is "
+                f"{r['ratio_vs_sb3_on_our_batched_env']:.1f}x (same update arithmetic)",
+            ]
     lines.append("greedy success on 100 held-out episodes (step: per seed):")
     for who, curves in res["curves"].items():
         for seed, curve in curves.items():
