@@ -152,3 +152,21 @@ def test_render_rgb_array():
     frame = env.render()
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
     assert frame.std() > 10  # not a blank picture
+
+
+def test_log_lidar_scale_is_monotone_and_in_bounds():
+    from deconav.envs.core import NavCore
+
+    lin = NavCore("env2-static", 8, seed=0)
+    log = NavCore("env2-static", 8, seed=0, lidar_scale="log")
+    lin.reset()
+    log.reset()
+    b = lin.world.lidar.beams
+    r = lin.sim.ranges.astype(float)
+    lo, hi = lin.world.lidar.range_min, lin.world.lidar.range_max
+    assert np.allclose(log.obs[:, :b], np.log(r / lo) / np.log(hi / lo), atol=1e-6)
+    assert (log.obs[:, :b] >= 0).all() and (log.obs[:, :b] <= 1).all()
+    order = np.argsort(r, axis=1)  # same order of beams in both scales
+    for row in range(8):
+        assert np.all(np.diff(log.obs[row, :b][order[row]]) >= -1e-6)
+    assert log.single_observation_space.contains(log.obs[0])

@@ -94,3 +94,19 @@ def test_standing_still_earns_no_shaping_by_default():
     paid.reset()
     out = paid.step(np.full(8, 2))
     assert (out["reward_progress"] > 0).all()  # the exploit the default avoids
+
+
+def test_optimal_length_bounds_every_episode():
+    """L* is never shorter than the straight line, and successful paths are never much shorter
+    than L* (first-order fast marching runs slightly long)."""
+    from deconav.evaluation.evaluate import evaluate
+
+    ev = evaluate("env2-static", "goal-seeker", episodes=12, seed=5)
+    e = ev.episodes
+    straight = np.hypot(*(e.start[:, :2] - e.goal).T)
+    assert (ev.optimal_length >= straight - 0.02).all()
+    assert (ev.optimal_length > straight + 0.3).any()  # walls in the way
+    ratio = ev.path_ratio()
+    assert (ratio > -0.03).all()
+    s = ev.summary()
+    assert s["path_ratio_mean"] is None or s["path_ratio_mean"] == pytest.approx(ratio.mean())

@@ -50,6 +50,8 @@ class PPOConfig:
     """Observation frames stacked (1 = the latest only)."""
     beams: int | None = None
     """Lidar beams fed to the network; None keeps the scenario's (24 by default)."""
+    lidar_scale: str = "linear"
+    """Lidar in the observation: ``linear`` (r / r_max) or ``log`` (finer near obstacles)."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

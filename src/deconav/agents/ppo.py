@@ -51,6 +51,7 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
         "reward": reward,
         "action_type": cfg.action_type,
         "frame_stack": cfg.frame_stack,
+        "lidar_scale": cfg.lidar_scale,
     }
     if cfg.beams is not None:
         opts["beams"] = cfg.beams

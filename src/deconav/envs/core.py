@@ -40,6 +40,10 @@ class EnvConfig:
     """Observation = the last k frames, oldest first (1 = no stacking)."""
     beams: int | None = None
     """Override the scenario's lidar beam count."""
+    lidar_scale: str = "linear"
+    """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
+    (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
+    matters); both in [0, 1]."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward terms; see :mod:`deconav.envs.reward`."""
 
@@ -63,6 +67,8 @@ def env_config(
         raise ConfigError(None, "action_type", "use 'discrete' or 'continuous'")
     if cfg.frame_stack < 1:
         raise ConfigError(None, "frame_stack", "must be at least 1")
+    if cfg.lidar_scale not in ("linear", "log"):
+        raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
     return cfg
 
 
@@ -148,9 +154,15 @@ class NavCore:
 
     def _frame(self, rows: np.ndarray | slice) -> np.ndarray:
         sim = self.sim
+        lid = self.world.lidar
+        if self.config.lidar_scale == "log":
+            lo, hi = lid.range_min, lid.range_max
+            lidar = np.log(sim.ranges[rows] / np.float32(lo)) * np.float32(1.0 / math.log(hi / lo))
+        else:
+            lidar = sim.ranges[rows] * np.float32(1.0 / lid.range_max)
         return np.concatenate(
             [
-                sim.ranges[rows] * np.float32(1.0 / self.world.lidar.range_max),
+                lidar,
                 np.minimum(sim.goal_dist[rows] / self.goal_scale, 1.0)[:, None],
                 (sim.heading_err[rows] / math.pi)[:, None],
                 (sim.vel[rows] / (self.v_max, self.w_max)),

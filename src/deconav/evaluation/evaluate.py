@@ -18,8 +18,10 @@ from deconav.agents.policy import PolicyController, is_model
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
 from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
+from deconav.envs.scenario import load_scenario
 from deconav.evaluation.rollout import OUTCOME_CODES, make_controller, run_episode
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
+from deconav.sim.geodesic import GeodesicField
 
 
 @dataclass
@@ -31,6 +33,16 @@ class Evaluation:
     seed: int
     episodes: EpisodeBatch
     wall_time: float
+    optimal_length: np.ndarray | None = None
+    """L*: the geodesic shortest drivable path from each start to its goal (metres)."""
+
+    def path_ratio(self) -> np.ndarray:
+        """(L - L*) / L* of the successful episodes (Fig. 11-12's path-difference ratio)."""
+        ok = self.episodes.outcome == SUCCESS
+        if self.optimal_length is None or not ok.any():
+            return np.zeros(0)
+        lstar = self.optimal_length[ok]
+        return (self.episodes.path_length[ok] - lstar) / lstar
 
     def summary(self) -> dict[str, Any]:
         """Rates with Wilson 95 % intervals, means with bootstrap 95 % intervals."""
@@ -50,7 +62,8 @@ class Evaluation:
             "timeout_rate": ep.rate(TIMEOUT),
             "path_length_mean": _mean(path_ok),
             "path_length_ci95": list(bootstrap_mean_ci(path_ok)),
-            "path_ratio_mean": None,  # needs the geodesic optimum L* (baselines issue)
+            "path_ratio_mean": _mean(self.path_ratio()),
+            "path_ratio_ci95": list(bootstrap_mean_ci(self.path_ratio())),
             "steps_mean": _mean(ep.steps[ok]),
             "min_clearance_mean": _mean(ep.min_clearance),
             "wall_time_s": self.wall_time,
@@ -74,7 +87,22 @@ def evaluate(
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
     else:
         batch = _run_one_by_one(scenario, controller, seeds)
-    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0)
+    lstar = optimal_lengths(scenario, batch)
+    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar)
+
+
+def optimal_lengths(scenario: str, batch: EpisodeBatch) -> np.ndarray:
+    """L* per episode: fast-marching geodesic distance on the map's own grid, obstacles inflated
+    by the collision radius, from the goal to the start. First order: about 1.5 % long round a
+    wall end on a 2.5 cm grid (tested), so path ratios read slightly low near walls."""
+    world = load_scenario(scenario).world
+    field = GeodesicField(world.grid, world.robot.collision_radius)
+    out = np.empty(len(batch.seeds))
+    for k in range(len(batch.seeds)):
+        gx, gy = batch.goal[k]
+        d = field.compute(gx, gy)
+        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0]
+    return out
 
 
 def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:
@@ -111,5 +139,7 @@ def format_summary(s: dict[str, Any]) -> str:
     ]
     if s["path_length_mean"] is not None and not math.isnan(s["path_length_mean"]):
         lines.append(f"  path length of successes {s['path_length_mean']:.2f} m")
+    if s["path_ratio_mean"] is not None:
+        lines.append(f"  path-difference ratio (L - L*) / L* {100 * s['path_ratio_mean']:.1f} %")
     lines.append(f"  wall time {s['wall_time_s']:.2f} s")
     return "\n".join(lines)

@@ -69,6 +69,12 @@ def write_report(ev: Evaluation, path: str | Path, command: str | None = None) -
         lines.append(
             f"| path length of successes | {s['path_length_mean']:.2f} m ({a:.2f} - {b:.2f}) |"
         )
+    if s["path_ratio_mean"] is not None:
+        a, b = s["path_ratio_ci95"]
+        lines.append(
+            f"| path-difference ratio (L - L*) / L* | {100 * s['path_ratio_mean']:.1f} % "
+            f"({100 * a:.1f} - {100 * b:.1f}) |"
+        )
     if s["steps_mean"] is not None:
         lines.append(f"| steps to goal | {s['steps_mean']:.0f} |")
     lines.append(f"| mean minimum clearance | {s['min_clearance_mean']:.3f} m |")
