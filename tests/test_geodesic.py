@@ -97,13 +97,13 @@ def test_standing_still_earns_no_shaping_by_default():
 
 
 def test_optimal_length_bounds_every_episode():
-    """L* is never shorter than the straight line, and successful paths are never much shorter
-    than L* (first-order fast marching runs slightly long)."""
+    """L* (to the goal's tolerance disc) is never shorter than the straight line to that disc,
+    and successful paths are never much shorter than L* (fast marching runs slightly long)."""
     from deconav.evaluation.evaluate import evaluate
 
     ev = evaluate("env2-static", "goal-seeker", episodes=12, seed=5)
     e = ev.episodes
-    straight = np.hypot(*(e.start[:, :2] - e.goal).T)
+    straight = np.hypot(*(e.start[:, :2] - e.goal).T) - 0.25  # the goal tolerance
     assert (ev.optimal_length >= straight - 0.02).all()
     assert (ev.optimal_length > straight + 0.3).any()  # walls in the way
     ratio = ev.path_ratio()

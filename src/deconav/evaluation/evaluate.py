@@ -92,17 +92,20 @@ def evaluate(
 
 
 def optimal_lengths(scenario: str, batch: EpisodeBatch) -> np.ndarray:
-    """L* per episode: fast-marching geodesic distance on the map's own grid, obstacles inflated
-    by the collision radius, from the goal to the start. First order: about 1.5 % long round a
-    wall end on a 2.5 cm grid (tested), so path ratios read slightly low near walls."""
+    """L* per episode: the shortest drivable path from the start to the goal's tolerance disc
+    (an episode succeeds within ``goal_tolerance``), i.e. the fast-marching geodesic distance on
+    the map's own grid with obstacles inflated by the collision radius, less the tolerance.
+    First order: about 1.5 % long round a wall end on a 2.5 cm grid (tested), so path ratios read
+    slightly low near walls."""
     world = load_scenario(scenario).world
     field = GeodesicField(world.grid, world.robot.collision_radius)
+    tol = world.episode.goal_tolerance
     out = np.empty(len(batch.seeds))
     for k in range(len(batch.seeds)):
         gx, gy = batch.goal[k]
         d = field.compute(gx, gy)
-        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0]
-    return out
+        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
+    return np.maximum(out, 1e-6)
 
 
 def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:

@@ -1,0 +1,112 @@
+"""A* against networkx, path validity, unreachable goals, and the pure-pursuit follower."""
+
+from __future__ import annotations
+
+import math
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from deconav.planners.astar import _DC, _DR, AStarPlanner, astar_cells
+from deconav.planners.follower import PurePursuit
+from deconav.sim.grid import OccupancyGrid, rasterize
+
+
+def grid_graph(blocked: np.ndarray) -> nx.Graph:
+    """The same 8-connected graph A* searches: no diagonal past an occupied side cell."""
+    g = nx.Graph()
+    rows, cols = blocked.shape
+    for r in range(rows):
+        for c in range(cols):
+            if blocked[r, c]:
+                continue
+            g.add_node((r, c))
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                vr, vc = r + dr, c + dc
+                if not (0 <= vr < rows and 0 <= vc < cols) or blocked[vr, vc]:
+                    continue
+                if dr and dc and (blocked[r, vc] or blocked[vr, c]):
+                    continue
+                g.add_edge((r, c), (vr, vc), weight=math.sqrt(2) if dr and dc else 1.0)
+    return g
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_astar_cost_equals_networkx_shortest_path(seed):
+    rng = np.random.default_rng(seed)
+    blocked = rng.random((14, 17)) < 0.3
+    free = np.argwhere(~blocked)
+    s, t = free[rng.choice(len(free), 2, replace=False)]
+    ones = np.ones(blocked.shape)
+    path, cost = astar_cells(blocked, ones, s[0], s[1], t[0], t[1], _DR, _DC)
+    g = grid_graph(blocked)
+    try:
+        expect = nx.shortest_path_length(g, tuple(s), tuple(t), weight="weight")
+    except nx.NetworkXNoPath:
+        assert len(path) == 0 and math.isinf(cost)
+        return
+    assert cost == pytest.approx(expect)
+    assert not blocked[path[:, 0], path[:, 1]].any()
+    steps = np.abs(np.diff(path, axis=0))
+    assert (steps.max(axis=1) == 1).all()  # 8-connected moves only
+    assert tuple(path[0]) == tuple(s) and tuple(path[-1]) == tuple(t)
+
+
+def room(shapes=()) -> OccupancyGrid:
+    walls = [
+        {"type": "rectangle", "center": [0.0, 1.55], "size": [3.2, 0.1]},
+        {"type": "rectangle", "center": [0.0, -1.55], "size": [3.2, 0.1]},
+        {"type": "rectangle", "center": [1.55, 0.0], "size": [0.1, 3.2]},
+        {"type": "rectangle", "center": [-1.55, 0.0], "size": [0.1, 3.2]},
+    ]
+    return rasterize((-1.6, -1.6, 1.6, 1.6), 0.025, [*walls, *shapes])
+
+
+def test_planned_path_keeps_clear_of_obstacles():
+    grid = room([{"type": "rectangle", "center": [0.0, -0.3], "size": [0.1, 2.4]}])
+    planner = AStarPlanner(grid, collision_radius=0.2)
+    path = planner.plan((-1.0, -1.0), (1.0, -1.0))
+    assert path is not None and len(path) >= 3  # round the wall, not through it
+    # Every point along every segment keeps the collision radius.
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        for t in np.linspace(0, 1, 50):
+            x, y = a + t * (b - a)
+            r, c = grid.world_to_cell(x, y)
+            assert grid.clearance[r, c] >= 0.2 - grid.resolution
+    assert path[:, 1].max() > 0.9  # it went over the wall's top end
+
+
+def test_enclosed_goal_gives_none_quickly():
+    grid = room([{"type": "circle", "center": [0.8, 0.8], "radius": 0.5}])
+    # Carve the goal's pocket: a ring around a free centre cannot be reached.
+    ring = rasterize(
+        (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.5}]
+    ).occupied & ~rasterize(
+        (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.4}]
+    ).occupied
+    enclosed = OccupancyGrid(room().occupied | ring, grid.resolution, grid.origin)
+    planner = AStarPlanner(enclosed, collision_radius=0.2)
+    assert planner.plan((-1.0, -1.0), (0.8, 0.8)) is None
+
+
+def test_pure_pursuit_reaches_waypoints_within_limits():
+    pp = PurePursuit(v_max=0.22, w_max=1.5, lookahead=0.3)
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    pp.set_path(path)
+    x, y, th = 0.0, 0.0, math.pi / 2  # start facing away from the first leg
+    dt = 0.2
+    visited = []
+    for _ in range(400):
+        v, w = pp.command(np.array([x, y, th]))
+        assert 0.0 <= v <= 0.22 + 1e-12 and abs(w) <= 1.5 + 1e-12
+        x += v * math.cos(th) * dt
+        y += v * math.sin(th) * dt
+        th += w * dt
+        visited.append((x, y))
+        if math.dist((x, y), path[-1]) < 0.1:
+            break
+    visited = np.array(visited)
+    assert math.dist(visited[-1], path[-1]) < 0.1
+    for wp in path[1:-1]:  # passes near every corner (pure pursuit cuts by < lookahead)
+        assert np.hypot(*(visited - wp).T).min() < 0.3
