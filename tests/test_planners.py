@@ -80,11 +80,14 @@ def test_planned_path_keeps_clear_of_obstacles():
 def test_enclosed_goal_gives_none_quickly():
     grid = room([{"type": "circle", "center": [0.8, 0.8], "radius": 0.5}])
     # Carve the goal's pocket: a ring around a free centre cannot be reached.
-    ring = rasterize(
-        (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.5}]
-    ).occupied & ~rasterize(
-        (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.4}]
-    ).occupied
+    ring = (
+        rasterize(
+            (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.5}]
+        ).occupied
+        & ~rasterize(
+            (-1.6, -1.6, 1.6, 1.6), 0.025, [{"type": "circle", "center": [0.8, 0.8], "radius": 0.4}]
+        ).occupied
+    )
     enclosed = OccupancyGrid(room().occupied | ring, grid.resolution, grid.origin)
     planner = AStarPlanner(enclosed, collision_radius=0.2)
     assert planner.plan((-1.0, -1.0), (0.8, 0.8)) is None

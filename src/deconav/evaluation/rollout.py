@@ -12,13 +12,15 @@ from deconav.agents.policy import PolicyController, is_model
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.errors import DecoNavError
-from deconav.planners.base import Controller
 from deconav.planners.astar import AStarPlanner
+from deconav.planners.base import Controller
 from deconav.planners.follower import PlannerController
 from deconav.planners.reactive import GoalSeeker
 
 OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
 OUTCOME_CODES = {v: k for k, v in OUTCOME_NAMES.items()}
+
+
 def _astar(core):
     return PlannerController(core, AStarPlanner(core.world.grid, core.world.robot.collision_radius))
 

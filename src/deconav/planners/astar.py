@@ -113,7 +113,9 @@ def prune_cells(blocked, path):
     anchor = 0
     k = 1
     while k < path.shape[0] - 1:
-        if not _line_free(blocked, path[anchor, 0], path[anchor, 1], path[k + 1, 0], path[k + 1, 1]):
+        if not _line_free(
+            blocked, path[anchor, 0], path[anchor, 1], path[k + 1, 0], path[k + 1, 1]
+        ):
             keep.append(k)
             anchor = k
         k += 1
