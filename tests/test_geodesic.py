@@ -110,3 +110,20 @@ def test_optimal_length_bounds_every_episode():
     assert (ratio > -0.03).all()
     s = ev.summary()
     assert s["path_ratio_mean"] is None or s["path_ratio_mean"] == pytest.approx(ratio.mean())
+
+
+def test_path_hint_points_along_the_shortest_path():
+    """In the open the hint is the heading error to the goal; behind a wall it points round it."""
+    core = NavCore("env1-static", 1, seed=0, path_hint=True)
+    core.reset()
+    assert core.single_observation_space.contains(core.obs[0])
+    s = core.sim
+    s.pose[0] = (-1.5, 0.0, 0.0)  # the corridor y = 0 between the blocks is free
+    s.goal[0] = (1.5, 0.0)
+    core.geodesic_maps[0] = core.geodesic.compute(1.5, 0.0)
+    assert core.path_heading([0])[0] == pytest.approx(0.0, abs=0.05)
+    s.pose[0] = (-0.8, 0.25, math.pi / 2)  # just below the block at (-0.8, 0.8), facing it
+    s.goal[0] = (-0.8, 1.5)
+    core.geodesic_maps[0] = core.geodesic.compute(-0.8, 1.5)
+    hint = core.path_heading([0])[0]
+    assert abs(hint) > 0.5  # straight ahead is blocked: go round to one side

@@ -50,6 +50,9 @@ class PPOConfig:
     """Observation frames stacked (1 = the latest only)."""
     beams: int | None = None
     """Lidar beams fed to the network; None keeps the scenario's (24 by default)."""
+    path_hint: bool = False
+    """Observe the direction of the shortest path to the goal (a global planner's hint; not the
+    paper's observation)."""
     lidar_scale: str = "linear"
     """Lidar in the observation: ``linear`` (r / r_max) or ``log`` (finer near obstacles)."""
 

@@ -52,6 +52,7 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
         "action_type": cfg.action_type,
         "frame_stack": cfg.frame_stack,
         "lidar_scale": cfg.lidar_scale,
+        "path_hint": cfg.path_hint,
     }
     if cfg.beams is not None:
         opts["beams"] = cfg.beams

@@ -40,6 +40,10 @@ class EnvConfig:
     """Observation = the last k frames, oldest first (1 = no stacking)."""
     beams: int | None = None
     """Override the scenario's lidar beam count."""
+    path_hint: bool = False
+    """Append the direction of the shortest drivable path to the goal (the downhill direction of
+    the static map's geodesic distance, relative to the heading, / pi): what a global planner
+    gives a local one. Not the paper's observation; off by default."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -98,7 +102,7 @@ class NavCore:
         self.num_envs = num_envs
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
-        self.frame_dim = world.lidar.beams + 6
+        self.frame_dim = world.lidar.beams + 6 + int(cfg.path_hint)
         self.obs_dim = self.frame_dim * cfg.frame_stack
         x0, x1, y0, y1 = world.grid.extent
         self.goal_scale = math.hypot(x1 - x0, y1 - y0)
@@ -112,7 +116,10 @@ class NavCore:
             self.action_table = None
             self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         low = np.zeros(self.frame_dim, dtype=np.float32)
-        low[-5] = low[-3] = low[-1] = -1.0
+        b = world.lidar.beams
+        low[[b + 1, b + 3, b + 5]] = -1.0  # heading error, w, previous w
+        if cfg.path_hint:
+            low[b + 6] = -1.0
         high = np.ones(self.frame_dim, dtype=np.float32)
         self.single_observation_space = spaces.Box(
             np.tile(low, cfg.frame_stack), np.tile(high, cfg.frame_stack), dtype=np.float32
@@ -120,7 +127,8 @@ class NavCore:
 
         n = num_envs
         self.geodesic = None
-        if cfg.reward.shaping and cfg.reward.progress_metric == "geodesic":
+        self._reward_geodesic = cfg.reward.shaping and cfg.reward.progress_metric == "geodesic"
+        if self._reward_geodesic or cfg.path_hint:
             self.geodesic = GeodesicField(
                 world.grid, robot.collision_radius, cfg.reward.geodesic_resolution
             )
@@ -160,17 +168,28 @@ class NavCore:
             lidar = np.log(sim.ranges[rows] / np.float32(lo)) * np.float32(1.0 / math.log(hi / lo))
         else:
             lidar = sim.ranges[rows] * np.float32(1.0 / lid.range_max)
-        return np.concatenate(
-            [
-                lidar,
-                np.minimum(sim.goal_dist[rows] / self.goal_scale, 1.0)[:, None],
-                (sim.heading_err[rows] / math.pi)[:, None],
-                (sim.vel[rows] / (self.v_max, self.w_max)),
-                np.clip(self.prev_cmd[rows] / (self.v_max, self.w_max), -1.0, 1.0),
-            ],
-            axis=1,
-            dtype=np.float32,
-        )
+        parts = [
+            lidar,
+            np.minimum(sim.goal_dist[rows] / self.goal_scale, 1.0)[:, None],
+            (sim.heading_err[rows] / math.pi)[:, None],
+            (sim.vel[rows] / (self.v_max, self.w_max)),
+            np.clip(self.prev_cmd[rows] / (self.v_max, self.w_max), -1.0, 1.0),
+        ]
+        if self.config.path_hint:
+            parts.append((self.path_heading(rows) / math.pi)[:, None])
+        return np.concatenate(parts, axis=1, dtype=np.float32)
+
+    def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
+        """Angle from the heading to the downhill direction of the geodesic distance."""
+        s, g = self.sim, self.geodesic
+        which = np.arange(self.num_envs)[rows]
+        x, y, th = s.pose[rows, 0], s.pose[rows, 1], s.pose[rows, 2]
+        h = g.res
+        look = g.lookup_many
+        dx = look(self.geodesic_maps, which, x + h, y) - look(self.geodesic_maps, which, x - h, y)
+        dy = look(self.geodesic_maps, which, x, y + h) - look(self.geodesic_maps, which, x, y - h)
+        ang = np.arctan2(-dy, -dx) - th
+        return (ang + math.pi) % (2 * math.pi) - math.pi
 
     def _push_frame(self) -> None:
         f = self.frame_dim
@@ -199,7 +218,7 @@ class NavCore:
     def goal_distance_for_reward(self, rows: np.ndarray | slice) -> np.ndarray:
         """The distance in the progress potential: straight-line, or geodesic if configured."""
         s = self.sim
-        if self.geodesic is None:
+        if not self._reward_geodesic:
             return s.goal_dist[rows]
         which = np.arange(self.num_envs)[rows]
         return self.geodesic.lookup_many(
