@@ -65,8 +65,11 @@ def plot(curves: dict, path: Path, title: str) -> None:
             ax.fill_between(grid, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.15)
     axes[0].set(xlabel="environment steps", ylabel="training episode return\n(ppo: eq. 10 only)")
     axes[1].set(xlabel="environment steps", ylabel="greedy success (%)", ylim=(0, 102))
+    from matplotlib.ticker import FuncFormatter
+
     for ax in axes:
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
     axes[1].legend(fontsize=8)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

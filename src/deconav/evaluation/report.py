@@ -38,8 +38,11 @@ def learning_curve_png(run_dir: Path, out_png: Path) -> bool:
     if ev:
         ax[1].plot([s for s, _ in ev], [100 * p for _, p in ev], marker="o")
     ax[1].set(xlabel="environment steps", ylabel="greedy success (%)", ylim=(0, 102))
+    from matplotlib.ticker import FuncFormatter
+
     for a in ax:
         a.grid(alpha=0.3)
+        a.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out_png, dpi=110)
