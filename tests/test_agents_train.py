@@ -283,3 +283,15 @@ def test_continuous_ppo_trains_and_acts_within_limits(tmp_path):
             break
     saved = torch.load(out / "model.pt", weights_only=True)
     assert "log_std" in saved["model"]
+
+
+def test_best_evaluated_policy_is_kept(tmp_path):
+    out = tmp_path / "run"
+    train("env1-static", tiny("ppo-s", steps=6 * 256, eval_every=256), out, progress=False)
+    evals = [(int(r["global_step"]), float(r["eval_success_rate"])) for r in read_metrics(out)]
+    best = torch.load(out / "best.pt", weights_only=True)
+    top = max(rate for _, rate in evals)
+    assert best["eval_success"] == pytest.approx(top)
+    first_top = next(step for step, rate in evals if rate == top)
+    assert best["global_step"] == first_top  # ties keep the earliest
+    assert PolicyController(out / "best.pt").obs_dim == best["obs_dim"]

@@ -94,7 +94,7 @@ def train(
         scenario: scenario name or YAML path (or a Scenario).
         cfg: hyperparameters; with ``resume`` the checkpoint's are used and this is ignored.
         out: run directory: ``config.yaml``, ``metrics.csv``, ``tb/``, ``checkpoint.pt``,
-            ``model.pt`` (the final policy).
+            ``model.pt`` (the final policy), ``best.pt`` (the policy of the best evaluation).
         resume: continue the run in ``out`` from its ``checkpoint.pt`` (same RNG streams).
         progress: show a progress bar (or plain lines when not on a terminal).
         max_iterations: stop (with a checkpoint) after this many iterations of this call; for
@@ -169,6 +169,7 @@ def train(
     interrupted = _Interrupt()
     start_time, start_step = time.perf_counter(), global_step
     wall_offset = float(state["wall_time"]) if state is not None else 0.0
+    best_eval = float(state.get("best_eval", -1.0)) if state is not None else -1.0
     final_eval = None
 
     def save_checkpoint() -> None:
@@ -185,6 +186,7 @@ def train(
                 "generator": gen.get_state(),
                 "env": ckpt.arrays_to_tensors(envs.core.get_state()),
                 "recent": [list(x) for x in recent],
+                "best_eval": best_eval,
             },
             out / "checkpoint.pt",
         )
@@ -374,6 +376,12 @@ def train(
                 if finished or _crossed(before, global_step, cfg.eval_every):
                     final_eval = evaluate(agent, sc, cfg, eval_seeds)
                     row.update(_eval_row(final_eval))
+                    if final_eval.rate(SUCCESS) > best_eval:  # keep the best evaluated policy
+                        best_eval = final_eval.rate(SUCCESS)
+                        save_model(
+                            agent, cfg, scenario_label(scenario), obs_dim, num_actions,
+                            out / "best.pt", {"global_step": global_step, "eval_success": best_eval},
+                        )  # fmt: skip
                     bar.message(
                         f"step {global_step:,}: eval success {final_eval.rate(SUCCESS):.0%} "
                         f"collision {final_eval.rate(COLLISION):.0%} "
@@ -459,8 +467,16 @@ def evaluate(
     return run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
 
 
-def save_model(agent, cfg: PPOConfig, scenario: str, obs_dim: int, num_actions: int, path: Path):
-    """The policy alone, for evaluation, rendering and export."""
+def save_model(
+    agent,
+    cfg: PPOConfig,
+    scenario: str,
+    obs_dim: int,
+    num_actions: int,
+    path: Path,
+    extra: dict | None = None,
+):
+    """The policy alone, for evaluation, rendering and export (``extra``: plain values)."""
     ckpt.save_atomic(
         {
             "format": ckpt.MODEL_FORMAT,
@@ -469,6 +485,7 @@ def save_model(agent, cfg: PPOConfig, scenario: str, obs_dim: int, num_actions: 
             "obs_dim": obs_dim,
             "num_actions": num_actions,
             "model": agent.state_dict(),
+            **(extra or {}),
         },
         path,
     )
