@@ -116,15 +116,20 @@ def test_moving_away_is_penalised_and_turning_toward_rewarded(room):
     assert info["reward_heading"] > 0
 
 
-def test_collision_penalty_and_terminal_potential(room):
-    env = room(reward={"terminal_potential_zero": True})
-    _, info = env.reset(seed=1)
-    env.core.sim.pose[0, 2] = math.pi / 2  # face the north wall, 2 m away
+def crash_into_north_wall(env):
+    """Face the north wall (2 m away) and drive into it; the last step's reward and info."""
+    env.reset(seed=1)
+    env.core.sim.pose[0, 2] = math.pi / 2
     env.core.phi[0] = env.core._potentials(slice(0, 1))[0]
     for _ in range(200):
-        _, reward, terminated, truncated, info = env.step(FORWARD)
+        _, reward, terminated, _, info = env.step(FORWARD)
         if terminated:
             break
+    return reward, info
+
+
+def test_collision_penalty_and_terminal_potential(room):
+    _, info = crash_into_north_wall(room(reward={"terminal_potential_zero": True}))
     assert info["outcome"] == 2
     assert info["reward_base"] == -30.0
     # Phi(terminal) = 0, so the progress term is +c_r * d(s) of the last state.
@@ -134,14 +139,7 @@ def test_collision_penalty_and_terminal_potential(room):
 def test_default_collision_pays_no_potential_bonus(room):
     """By default the potential is kept at terminal states: the last step pays only the progress
     of that step, so crashing is never a way to cash in the remaining distance."""
-    env = room()
-    env.reset(seed=1)
-    env.core.sim.pose[0, 2] = math.pi / 2
-    env.core.phi[0] = env.core._potentials(slice(0, 1))[0]
-    for _ in range(200):
-        _, reward, terminated, _, info = env.step(FORWARD)
-        if terminated:
-            break
+    reward, info = crash_into_north_wall(room())
     assert info["outcome"] == 2
     assert abs(info["reward_progress"]) <= 10.0 * 0.22 * 0.2 + 1e-9  # one step's worth at most
     assert reward == pytest.approx(-30.0 + info["reward_progress"] + info["reward_heading"]

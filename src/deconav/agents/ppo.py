@@ -104,22 +104,22 @@ def train(
     """
     torch.set_num_threads(1)  # small networks: one thread is faster and steadier
     out = Path(out)
+    label = scenario_label(scenario)
     state = None
     if resume:
         state = ckpt.load(out / "checkpoint.pt", ckpt.CHECKPOINT_FORMAT)
-        saved = from_dict(state["config"], out / "checkpoint.pt")
-        if state["scenario"] != scenario_label(scenario):
+        if state["scenario"] != label:
             raise DecoNavError(
                 f"{out / 'checkpoint.pt'}: scenario: the run trained on {state['scenario']!r}, "
-                f"not {scenario_label(scenario)!r}"
+                f"not {label!r}"
             )
-        cfg = saved
+        cfg = from_dict(state["config"], out / "checkpoint.pt")
     cfg = cfg or PPOConfig()
     if total_steps is not None:
         cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     out.mkdir(parents=True, exist_ok=True)
-    config_record = {"scenario": scenario_label(scenario), **cfg.to_dict()}
+    config_record = {"scenario": label, **cfg.to_dict()}
     (out / "config.yaml").write_text(yaml.safe_dump(config_record, sort_keys=False))
 
     # -- environments and networks -------------------------------------------------------------
@@ -164,7 +164,7 @@ def train(
         next_obs = torch.from_numpy(envs.reset()[0])
 
     log = RunLog(out, cfg.tensorboard, iteration if state is not None else None, global_step)
-    bar = Progress(cfg.total_steps, global_step, f"{cfg.algo} {scenario_label(scenario)}", progress)
+    bar = Progress(cfg.total_steps, global_step, f"{cfg.algo} {label}", progress)
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     interrupted = _Interrupt()
     start_time, start_step = time.perf_counter(), global_step
@@ -176,7 +176,7 @@ def train(
         ckpt.save_atomic(
             {
                 "format": ckpt.CHECKPOINT_FORMAT,
-                "scenario": scenario_label(scenario),
+                "scenario": label,
                 "config": cfg.to_dict(),
                 "iteration": iteration,
                 "global_step": global_step,
@@ -379,7 +379,7 @@ def train(
                     if final_eval.rate(SUCCESS) > best_eval:  # keep the best evaluated policy
                         best_eval = final_eval.rate(SUCCESS)
                         save_model(
-                            agent, cfg, scenario_label(scenario), obs_dim, num_actions,
+                            agent, cfg, label, obs_dim, num_actions,
                             out / "best.pt", {"global_step": global_step, "eval_success": best_eval},
                         )  # fmt: skip
                     bar.message(
@@ -398,7 +398,7 @@ def train(
         bar.close()
         log.close()
 
-    save_model(agent, cfg, scenario_label(scenario), obs_dim, num_actions, out / "model.pt")
+    save_model(agent, cfg, label, obs_dim, num_actions, out / "model.pt")
     return TrainResult(
         out,
         global_step,

@@ -72,7 +72,7 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
             DecoNavEnv, cfg.num_envs, seed=cfg.seed,
             env_kwargs={"scenario": scenario, **env_options(cfg)},
         )  # fmt: skip
-        env = _ScaledReward(env, cfg.reward_scale)  # the same fixed scale as ours
+        env = _scaled_reward(env, cfg.reward_scale)  # the same fixed scale as ours
     lr = cfg.lr
     return PPO(
         "MlpPolicy",
@@ -98,7 +98,8 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
     )
 
 
-def _ScaledReward(venv, scale: float):
+def _scaled_reward(venv, scale: float):
+    """``venv`` with rewards times ``scale`` (the class is made here: SB3 is an optional extra)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     class ScaledReward(VecEnvWrapper):

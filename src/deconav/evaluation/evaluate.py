@@ -113,11 +113,9 @@ def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatc
     ctrl = make_controller(controller, env)
     rows = []
     for s in seeds:
-        obs, info = env.reset(seed=s)
-        start, goal = env.sim.pose[0].copy(), env.sim.goal[0].copy()
         r = run_episode(env, ctrl, seed=s)
         rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
-                     r.min_clearance, start, goal))  # fmt: skip
+                     r.min_clearance, r.start, r.goal))  # fmt: skip
     cols = list(zip(*rows, strict=True)) if rows else [[]] * 7
     return EpisodeBatch(
         np.asarray(list(seeds)),

@@ -56,6 +56,10 @@ class EpisodeResult:
     episode_return: float
     path_length: float
     min_clearance: float
+    start: np.ndarray
+    """Start pose (x, y, theta)."""
+    goal: np.ndarray
+    """Goal (x, y)."""
     trail: np.ndarray = field(repr=False)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
@@ -65,6 +69,7 @@ def run_episode(
 ) -> EpisodeResult:
     """Run ``controller`` in ``env`` from ``reset(seed=seed)`` to the end of the episode."""
     obs, info = env.reset(seed=seed)
+    start, goal = info["pose"], info["goal"]
     controller.reset(info)
     frames = [env.render()] if record else []
     total = 0.0
@@ -83,6 +88,8 @@ def run_episode(
         episode_return=total,
         path_length=info["path_length"],
         min_clearance=min_clear,
+        start=start,
+        goal=goal,
         trail=np.asarray(env.unwrapped._trail),
         frames=frames,
     )
