@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from deconav.planners.astar import _DC, _DR, AStarPlanner, astar_cells
-from deconav.planners.follower import PurePursuit
+from deconav.planners.follower import PurePursuit, arc_points
 from deconav.sim.grid import OccupancyGrid, rasterize
 
 
@@ -113,3 +113,38 @@ def test_pure_pursuit_reaches_waypoints_within_limits():
     assert math.dist(visited[-1], path[-1]) < 0.1
     for wp in path[1:-1]:  # passes near every corner (pure pursuit cuts by < lookahead)
         assert np.hypot(*(visited - wp).T).min() < 0.3
+
+
+def test_arc_points_match_fine_integration():
+    pose = np.array([0.3, -0.2, 0.7])
+    cmds = np.array([[0.22, 0.0], [0.11, 1.5], [0.0, -0.75], [0.2, -2.0]])
+    times = np.array([0.1, 0.4, 0.6])
+    got = arc_points(pose, cmds, times)
+    for i, (v, w) in enumerate(cmds):
+        x, y, th = pose
+        n = 6000
+        h = times[-1] / n
+        marks = {int(round(t / h)): k for k, t in enumerate(times)}
+        for step in range(1, n + 1):  # midpoint rule, fine steps
+            x += v * math.cos(th + 0.5 * w * h) * h
+            y += v * math.sin(th + 0.5 * w * h) * h
+            th += w * h
+            if step in marks:
+                np.testing.assert_allclose(got[i, marks[step]], (x, y), atol=1e-6)
+
+
+def test_astar_with_safe_tracker_threads_env2_gaps_without_collision():
+    """env2-static has two 0.44 m diagonal gaps for a 0.40 m collision diameter; A* routes
+    through them when that saves a detour. The tracker must never collide there, nor freeze
+    (episode 278 once wedged the robot in a gap its discrete turns could not line up with)."""
+    from deconav.envs.nav_env import DecoNavEnv
+    from deconav.evaluation.rollout import make_controller, run_episode
+
+    env = DecoNavEnv("env2-static")
+    ctrl = make_controller("astar", env)
+    outcomes = []
+    for seed in [*range(20), 278]:
+        r = run_episode(env, ctrl, seed=seed)
+        assert r.min_clearance >= env.core.world.robot.collision_radius
+        outcomes.append(r.outcome)
+    assert outcomes.count("success") == len(outcomes)

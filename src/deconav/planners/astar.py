@@ -130,11 +130,13 @@ class AStarPlanner:
     Args:
         grid: the occupancy grid.
         collision_radius: the robot's collision distance (m).
-        margins: extra clearance kept from obstacles (m), tried in order: a path with the first
-            margin that has one (a wide margin keeps the follower's corner cutting safe, a narrow
-            one still passes tight doorways).
+        margins: extra clearance kept from obstacles (m), widest first: a wide margin keeps the
+            follower clear of corners, a narrow one still passes tight gaps. The path of the
+            widest margin is taken unless a narrower one saves a detour (``detour_tolerance``).
         clearance_cost: extra cost factor of a step right next to the inflation.
         preferred_clearance: clearance (m) beyond which steps cost their plain length.
+        detour_tolerance: a path with a narrower margin is taken when the wider margin's path is
+            longer than this factor times it.
     """
 
     name = "astar"
@@ -146,7 +148,9 @@ class AStarPlanner:
         margins: tuple[float, ...] = (0.1, 0.05, 0.0),
         clearance_cost: float = 4.0,
         preferred_clearance: float = 0.6,
+        detour_tolerance: float = 1.25,
     ):
+        self.detour_tolerance = detour_tolerance
         self.grid = grid
         # A costmap, as ROS's inflation layer: steps near obstacles cost up to 1 + clearance_cost
         # times more, so paths keep to the middle of passages where there is room.
@@ -164,23 +168,38 @@ class AStarPlanner:
         rows, cols = self.grid.shape
         return int(np.clip(r, 0, rows - 1)), int(np.clip(c, 0, cols - 1))
 
-    def plan(self, start: tuple[float, float], goal: tuple[float, float]) -> np.ndarray | None:
+    def plan(
+        self,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        detour_tolerance: float | None = None,
+    ) -> np.ndarray | None:
         """Waypoints ``(k, 2)`` in metres from start to goal, or None if the goal is unreachable.
+
+        ``detour_tolerance`` overrides the planner's (``math.inf``: the widest margin that has a
+        path, as a recovery when the robot cannot thread a tight gap).
 
         A start or goal inside the inflation (but not in an obstacle) is let out: the disc of
         cells around it up to the inflation radius is searched as free.
         """
         (sr, sc), (gr, gc) = self._cell(*start), self._cell(*goal)
+        tolerance = self.detour_tolerance if detour_tolerance is None else detour_tolerance
+        best = None
         for inflation, blocked in self.levels:
             if blocked[sr, sc] or blocked[gr, gc]:
                 blocked = blocked.copy()
                 for r, c in ((sr, sc), (gr, gc)):
                     self._free_around(blocked, r, c, inflation)
             path, _ = astar_cells(blocked, self.cost, sr, sc, gr, gc, _DR, _DC)
-            if len(path):
-                break
-        else:
+            if not len(path):
+                continue
+            length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+            # A narrower margin only if it saves a real detour (it threads a tighter gap).
+            if best is None or length < best[2] / tolerance:
+                best = (path, blocked, length)
+        if best is None:
             return None
+        path, blocked, _ = best
         # Shorten against the widest inflation, so straight cuts keep the full margin where the
         # path had it (where it did not, the cells themselves are kept).
         widest = self.levels[0][1] | blocked

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import NavCore
+from deconav.sim.kernels import clearance_many
 
 
 class PurePursuit:
@@ -39,7 +40,7 @@ class PurePursuit:
         self.path = np.asarray(path, dtype=float)
         self._progress = 0
 
-    def _target(self, x: float, y: float) -> np.ndarray:
+    def target(self, x: float, y: float) -> np.ndarray:
         """The point ``lookahead`` beyond the robot's projection on the path (never going back)."""
         p = self.path
         if len(p) < 2:
@@ -67,7 +68,7 @@ class PurePursuit:
     def command(self, pose: np.ndarray) -> tuple[float, float]:
         """``(v, w)`` for the robot at ``pose = (x, y, theta)``."""
         x, y, th = pose
-        tx, ty = self._target(x, y)
+        tx, ty = self.target(x, y)
         alpha = (math.atan2(ty - y, tx - x) - th + math.pi) % (2 * math.pi) - math.pi
         if abs(alpha) > self.turn_in_place:
             return 0.0, math.copysign(self.w_max, alpha)
@@ -87,35 +88,169 @@ def to_action(core: NavCore, v: float, w: float) -> Any:
     return int(np.argmin(err))
 
 
+def arc_points(pose: np.ndarray, cmds: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Positions ``(len(cmds), len(times), 2)`` of a unicycle holding each command ``(v, w)``."""
+    x, y, th = pose
+    v, w = cmds[:, :1], cmds[:, 1:2]
+    t = times[None, :]
+    straight = np.abs(w) < 1e-9
+    w_safe = np.where(straight, 1.0, w)
+    # Exact arcs; the straight-line limit where w is zero.
+    dx = np.where(straight, v * t * np.cos(th), v / w_safe * (np.sin(th + w * t) - np.sin(th)))
+    dy = np.where(straight, v * t * np.sin(th), -v / w_safe * (np.cos(th + w * t) - np.cos(th)))
+    return np.stack([x + dx, y + dy], axis=-1)
+
+
+class SafeTracker:
+    """Pure pursuit behind a collision check of the next control period, as Nav2's controllers
+    check their trajectories: the pursued command is used if the arc it drives keeps clear,
+    otherwise the nearest command (of the discrete levels, or of a grid over the limits) that does.
+
+    Args:
+        core: the env's NavCore (map, robot, action levels, control period).
+        lookahead: pure-pursuit look-ahead (m).
+        safety: clearance (m) kept beyond the collision radius along the checked arc.
+        horizon: how far ahead (s) each command's arc is checked.
+    """
+
+    def __init__(
+        self, core: NavCore, lookahead: float = 0.3, safety: float = 0.0005, horizon: float = 0.6
+    ):
+        self.core = core
+        robot = core.world.robot
+        self.collision_radius = robot.collision_radius
+        self.min_clearance = robot.collision_radius + safety
+        dt = core.world.episode.dt
+        self.times = np.linspace(dt / 4, horizon, max(4, int(round(4 * horizon / dt))))
+        self.dt = dt
+        self._one_period = int(np.searchsorted(self.times, dt + 1e-9))
+        if core.action_table is not None:
+            self.candidates = core.action_table.astype(float)
+            # Discrete levels cap w; pursue within what the action set can do.
+            w_cap = float(np.abs(self.candidates[:, 1]).max())
+        else:
+            w_cap = robot.w_max
+            vv, ww = np.meshgrid(np.linspace(0, robot.v_max, 5), np.linspace(-w_cap, w_cap, 9))
+            self.candidates = np.c_[vv.ravel(), ww.ravel()]
+        self.scale = np.array([robot.v_max, w_cap])
+        self.pursuit = PurePursuit(robot.v_max, w_cap, lookahead)
+        self.obstacles = np.zeros((0, 2))
+        """Extra obstacle points (m), e.g. lidar hits of moving obstacles, checked with the map."""
+
+    def clearance_at(self, pts: np.ndarray) -> np.ndarray:
+        """Distance to the nearest static obstacle or extra obstacle point, for points ``(..., 2)``,
+        read from the simulator's own clearance field (so "safe" here is safe there)."""
+        sim = self.core.sim
+        flat = np.ascontiguousarray(pts.reshape(-1, 2), dtype=np.float64)
+        d = clearance_many(
+            sim.clear_field, sim.origin[0], sim.origin[1], 1.0 / sim.res, flat[:, 0], flat[:, 1]
+        ).reshape(pts.shape[:-1])
+        if len(self.obstacles):
+            diff = pts[..., None, :] - self.obstacles
+            d = np.minimum(d, np.sqrt((diff**2).sum(-1)).min(-1))
+        return d
+
+    def _executable(self, v: float, w: float) -> np.ndarray:
+        """The command the env will execute for ``(v, w)``: itself, or the nearest level."""
+        if self.core.action_table is None:
+            return np.array([v, w])
+        return self.candidates[to_action(self.core, v, w)]
+
+    def command(self, pose: np.ndarray) -> tuple[float, float]:
+        """A safe ``(v, w)`` toward the path; turning on the spot when no arc is safe."""
+        here = self.clearance_at(np.asarray(pose[:2])[None])[0]
+        # An arc is safe if it keeps the clearance or, when already too close, does not lose any.
+        floor = min(self.min_clearance, here)
+        want = self._executable(*self.pursuit.command(pose))
+        target = self.pursuit.target(pose[0], pose[1])
+        cmds = np.vstack([want, self.candidates])
+        clear = self.clearance_at(arc_points(pose, cmds, self.times))
+        now = math.dist(pose[:2], target)
+        # Safe over the whole horizon first (it keeps out of dead ends); then over the next
+        # control period only, which is all that safety needs without acceleration limits (it
+        # threads gaps barely wider than the robot).
+        hard_floor = min(self.collision_radius + 1e-4, here)
+        for checked, least in ((len(self.times), floor), (self._one_period, hard_floor)):
+            safe = clear[:, :checked].min(axis=1) >= least
+            if safe[0]:
+                return float(want[0]), float(want[1])
+            # The safe arc that ends nearest the pursued point, if it gets nearer at all.
+            ends = arc_points(pose, cmds, self.times[checked - 1 : checked])[:, 0]
+            gap = np.where(safe, np.hypot(*(ends - target).T), np.inf)
+            k = int(np.argmin(gap))
+            if gap[k] < now - 1e-3:
+                return float(cmds[k, 0]), float(cmds[k, 1])
+        alpha = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+        alpha = (alpha + math.pi) % (2 * math.pi) - math.pi
+        # Turning on the spot is safe; no faster than lines the robot up within one period, but
+        # never not at all (standing still would repeat this same choice forever).
+        turn = self._executable(0.0, float(np.clip(alpha / self.dt, -self.scale[1], self.scale[1])))
+        if turn[1] == 0.0:
+            w = self.candidates[:, 1]
+            spins = w[(self.candidates[:, 0] == 0) & (w * alpha > 0)]
+            turn = (0.0, spins[np.argmin(np.abs(spins))] if len(spins) else 0.0)
+        return 0.0, float(turn[1])
+
+
 class PlannerController:
-    """A map-based planner plus pure pursuit: plans once per episode (static scenes).
+    """A map-based planner plus the safe pure-pursuit tracker: plans once per episode.
+
+    If the robot makes no headway for ``stuck_steps`` steps (wedged in a gap its discrete
+    turns cannot line up with), it replans from where it is with the planner's widest margin,
+    as Nav2's recovery behaviours do.
 
     Args:
         core: the env's NavCore (the planner reads its map and robot).
         planner: has ``plan(start_xy, goal_xy) -> waypoints or None`` and ``name``.
         lookahead: pure-pursuit look-ahead (m).
+        stuck_steps: steps without 1 cm of motion before the recovery replan (more than a
+            half turn on the spot takes).
     """
 
-    def __init__(self, core: NavCore, planner, lookahead: float = 0.3):
+    def __init__(self, core: NavCore, planner, lookahead: float = 0.3, stuck_steps: int = 25):
         self.core = core
         self.planner = planner
         self.name = planner.name
-        robot = core.world.robot
-        # Discrete levels cap w at 1.5 rad/s; pursue within what the action set can do.
-        w_cap = robot.w_max
-        if core.action_table is not None:
-            w_cap = float(np.abs(core.action_table[:, 1]).max())
-        self.follower = PurePursuit(robot.v_max, w_cap, lookahead)
+        self.tracker = SafeTracker(core, lookahead)
+        self.follower = self.tracker.pursuit
+        self.stuck_steps = stuck_steps
         self.path: np.ndarray | None = None
+        self.replans = 0
+        self._goal = np.zeros(2)
+        self._anchor = np.zeros(2)
+        self._still = 0
 
     def reset(self, info: dict[str, Any]) -> None:
         pose, goal = info["pose"], info["goal"]
-        self.path = self.planner.plan((pose[0], pose[1]), (goal[0], goal[1]))
-        if self.path is not None:
-            self.follower.set_path(self.path)
+        self._goal = np.asarray(goal[:2], dtype=float)
+        self._anchor, self._still, self.replans = np.asarray(pose[:2], dtype=float), 0, 0
+        self._set_path(self.planner.plan((pose[0], pose[1]), (goal[0], goal[1])))
+
+    def _set_path(self, path: np.ndarray | None) -> None:
+        self.path = path
+        if path is not None:
+            self.follower.set_path(path)
+
+    def _recover(self, pose: np.ndarray) -> None:
+        start, goal = (pose[0], pose[1]), (self._goal[0], self._goal[1])
+        if hasattr(self.planner, "detour_tolerance"):
+            path = self.planner.plan(start, goal, detour_tolerance=math.inf)
+        else:
+            path = self.planner.plan(start, goal)
+        if path is not None:
+            self.replans += 1
+            self._set_path(path)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         if self.path is None:  # no path: stay put (the episode times out, honestly)
             return to_action(self.core, 0.0, 0.0)
-        v, w = self.follower.command(info["pose"])
+        pose = info["pose"]
+        if math.dist(pose[:2], self._anchor) > 0.01:
+            self._anchor, self._still = np.asarray(pose[:2], dtype=float), 0
+        else:
+            self._still += 1
+            if self._still >= self.stuck_steps:
+                self._still = 0
+                self._recover(pose)
+        v, w = self.tracker.command(pose)
         return to_action(self.core, v, w)

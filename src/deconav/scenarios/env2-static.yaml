@@ -1,5 +1,7 @@
 # Paper, simulation environment 2 (Fig. 7, right), static: a maze-like room where the straight
-# line to the goal is often blocked. Passages are at least 0.7 m wide (robot diameter 0.4 m).
+# line to the goal is often blocked. Most passages are 0.5 m wide or more; the two diagonal gaps
+# between the centre wall's ends and the x = +-1 m walls are 0.44 m, for a collision diameter
+# of 0.4 m (0.2 m from the robot centre).
 name: env2-static
 description: 5 m x 5 m walled room with 1 m inner wall pieces and six blocks, maze-like
 map:

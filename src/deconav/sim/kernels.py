@@ -75,6 +75,15 @@ def _clearance_at(clear, ox, oy, inv_res, x, y):
     return a * (1.0 - fy) + b * fy
 
 
+@njit(cache=True)
+def clearance_many(clear, ox, oy, inv_res, xs, ys):
+    """Bilinear clearance (m) at many world points (flat arrays), as the simulator reads it."""
+    out = np.empty(xs.shape[0])
+    for k in range(xs.shape[0]):
+        out[k] = _clearance_at(clear, ox, oy, inv_res, xs[k], ys[k])
+    return out
+
+
 @njit(cache=True, inline="always")
 def _cell_clearance(clear, ox, oy, inv_res, x, y):
     """Clearance of the cell holding (x, y); -1 off the map.
