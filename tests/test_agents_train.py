@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -184,22 +181,11 @@ def test_tensorboard_events_are_written(tmp_path):
     assert list((out / "tb").glob("events.out.tfevents.*"))
 
 
-def _run_cli(args: list[str]) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen(
-        [sys.executable, "-m", "deconav.cli", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-
-
 @pytest.mark.slow
-def test_ctrl_c_saves_and_resume_finishes(tmp_path):
+def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli):
     out = tmp_path / "run"
     sets = [x for k, v in TINY.items() for x in ("--set", f"{k}={v}".replace("'", ""))]
-    proc = _run_cli(["train", "env1-static", "--steps", "200000", "--out", str(out), *sets])
+    proc = start_cli(["train", "env1-static", "--steps", "200000", "--out", str(out), *sets])
     deadline = time.time() + 120
     while time.time() < deadline:  # wait until a few iterations are logged
         if (out / "metrics.csv").exists() and len(read_metrics(out)) >= 3:
@@ -212,7 +198,7 @@ def test_ctrl_c_saves_and_resume_finishes(tmp_path):
     saved = torch.load(out / "checkpoint.pt", weights_only=True)
     assert 0 < saved["global_step"] < 200_000
     assert len(read_metrics(out)) == saved["iteration"]
-    done = _run_cli(["train", "env1-static", "--resume", str(out), "--steps", "4096", "--quiet"])
+    done = start_cli(["train", "env1-static", "--resume", str(out), "--steps", "4096", "--quiet"])
     stdout, stderr = done.communicate(timeout=300)
     assert done.returncode == 0, stderr
     steps = [int(r["global_step"]) for r in read_metrics(out)]

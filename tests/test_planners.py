@@ -148,3 +148,71 @@ def test_astar_with_safe_tracker_threads_env2_gaps_without_collision():
         assert r.min_clearance >= env.core.world.robot.collision_radius
         outcomes.append(r.outcome)
     assert outcomes.count("success") == len(outcomes)
+
+
+def _replanner(scenario: str):
+    from deconav.envs.nav_env import DecoNavEnv
+    from deconav.evaluation.rollout import make_controller
+
+    env = DecoNavEnv(scenario)
+    return env, make_controller("astar-replan", env)
+
+
+def test_replanner_hits_are_the_moving_discs_only():
+    env, ctrl = _replanner("env1-static")
+    for seed in range(5):  # a static room: every return is explained by the map
+        _, info = env.reset(seed=seed)
+        assert len(ctrl.hits(info["pose"])) == 0
+    env, ctrl = _replanner("env1-dynamic")
+    sim = env.core.sim
+    seen = 0
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        hits = ctrl.hits(info["pose"])
+        seen += len(hits)
+        for h in hits:  # each hit lies on the surface of an active disc
+            gap = np.hypot(*(sim.disc_pos[0] - h).T) - sim.disc_radius
+            assert np.abs(gap[sim.disc_active[0]]).min() < 0.03
+    assert seen > 0
+
+
+def test_replanner_estimates_a_blob_velocity():
+    _, ctrl = _replanner("env1-dynamic")
+    ctrl.reset({"pose": np.array([0.0, 0.0, 0.0]), "goal": np.array([1.0, 0.0])})
+    arc = np.linspace(-0.6, 0.6, 5)
+    blob = np.c_[1.0 + 0.15 * np.cos(np.pi + arc), 0.5 + 0.15 * np.sin(np.pi + arc)]
+    v = np.array([0.25, -0.1])
+    ctrl.velocities(blob)
+    est = ctrl.velocities(blob + v * ctrl.dt)
+    np.testing.assert_allclose(est, np.tile(v, (len(blob), 1)), atol=1e-9)
+
+
+def test_replanning_collides_less_than_planning_once_among_moving_discs():
+    from deconav.envs.nav_env import DecoNavEnv
+    from deconav.evaluation.rollout import make_controller, run_episode
+
+    env = DecoNavEnv("env1-dynamic")
+    counts = {}
+    for name in ("astar", "astar-replan"):
+        ctrl = make_controller(name, env)
+        outcomes = [run_episode(env, ctrl, seed=s).outcome for s in range(40)]
+        counts[name] = outcomes.count("collision")
+    assert counts["astar-replan"] < 0.75 * counts["astar"], counts
+
+
+def test_render_draws_the_planned_and_replanned_paths(tmp_path):
+    import imageio.v3 as iio
+
+    from deconav.envs.nav_env import DecoNavEnv
+    from deconav.evaluation.rollout import make_controller, render_episode, run_episode
+
+    purple = np.array([0x94, 0x67, 0xBD])  # matplotlib's tab:purple, the path colour
+    out = tmp_path / "astar.png"
+    render_episode("env2-static", "astar", out, seed=27)  # a path that bends round walls
+    img = iio.imread(out)[..., :3].astype(int)
+    assert (np.abs(img - purple).sum(axis=-1) < 40).sum() > 50
+    env = DecoNavEnv("env1-dynamic", render_mode="rgb_array")
+    ctrl = make_controller("astar-replan", env)
+    result = run_episode(env, ctrl, seed=2, record=True)
+    assert len(ctrl.paths) >= result.steps // ctrl.replan_period  # replanned at its rate
+    assert len(result.frames) == result.steps + 1

@@ -1,9 +1,10 @@
 """The ``deconav`` command line.
 
     deconav scenarios                                  list the scenarios
-    deconav train SCENARIO --algo ppo-s [--steps N]    train a PPO-family policy
+    deconav train SCENARIO --algo ppo-s [--steps N]    train a PPO-family (or --algo ddpg) policy
     deconav eval SCENARIO RUN_DIR [--episodes N]       evaluate on a seeded episode suite
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
+    deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
@@ -31,9 +32,12 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from deconav.agents import ddpg, ppo
     from deconav.agents.config import parse_overrides, train_config
-    from deconav.agents.ppo import train
     from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+
+    use_ddpg = args.algo == "ddpg" or bool(args.resume and ddpg.is_ddpg_run(args.resume))
+    train = ddpg.train if use_ddpg else ppo.train
 
     overrides = parse_overrides(args.set)
     if args.resume:
@@ -106,6 +110,18 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from deconav.evaluation.reproduce import PROFILES, reproduce
+
+    profile = "quick" if args.quick else args.profile
+    if profile not in PROFILES:
+        raise DecoNavError(f"--profile {profile}: unknown; use one of {', '.join(PROFILES)}")
+    if args.workers < 1:
+        raise DecoNavError(f"--workers {args.workers}: must be at least 1")
+    reproduce(profile, args.out or f"out/reproduce-{profile}", workers=args.workers)
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "sim":
         from deconav.bench.sim import main
@@ -130,9 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
 
-    t = sub.add_parser("train", help="train a PPO-family policy")
+    t = sub.add_parser("train", help="train a PPO-family or DDPG policy")
     t.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
-    t.add_argument("--algo", default="ppo-s", help="ppo, ppo-s, ppo-sc, ppo-sa or ppo-sca")
+    t.add_argument("--algo", default="ppo-s", help="ppo, ppo-s, ppo-sc, ppo-sa, ppo-sca or ddpg")
     t.add_argument("--steps", type=int, help="environment steps (default: the config's)")
     t.add_argument("--seed", type=int, help="run seed (default 0)")
     t.add_argument("--config", help="YAML file of hyperparameters (over the variant's)")
@@ -144,7 +160,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("eval", help="evaluate a controller on a seeded episode suite")
     e.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
-    e.add_argument("controller", help="run directory, model file, or goal-seeker")
+    e.add_argument(
+        "controller",
+        help="run directory, model file, or goal-seeker, astar, astar-replan, rrt, rrt-connect, rrt-star",
+    )
     e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
     e.add_argument("--json", action="store_true", help="print one JSON object")
@@ -153,10 +172,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("render", help="draw one episode of a controller to a GIF or PNG")
     r.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
-    r.add_argument("controller", help="run directory, model file, or goal-seeker")
+    r.add_argument(
+        "controller",
+        help="run directory, model file, or goal-seeker, astar, astar-replan, rrt, rrt-connect, rrt-star",
+    )
     r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
     r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     r.set_defaults(func=_cmd_render)
+
+    rp = sub.add_parser("reproduce", help="the paper's experiments: train, evaluate, report")
+    rp.add_argument("--quick", action="store_true", help="the quick profile (under 15 minutes)")
+    rp.add_argument("--profile", default="full", help="full (default), quick or smoke (CI)")
+    rp.add_argument("--out", help="output directory (default out/reproduce-PROFILE)")
+    rp.add_argument("--workers", type=int, default=2, help="parallel jobs (default 2)")
+    rp.set_defaults(func=_cmd_reproduce)
 
     b = sub.add_parser("bench", help="measure speed")
     b.add_argument(

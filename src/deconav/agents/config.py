@@ -157,7 +157,7 @@ def variant_file(algo: str) -> Path:
     """The shipped YAML of a variant."""
     if algo not in PPO_VARIANTS:
         raise ConfigError(
-            None, "algo", f"unknown algorithm {algo!r}; use {', '.join(PPO_VARIANTS)}"
+            None, "algo", f"unknown algorithm {algo!r}; use {', '.join(PPO_VARIANTS)} or ddpg"
         )
     return Path(str(resources.files("deconav.agents") / "configs" / f"{algo}.yaml"))
 
@@ -179,17 +179,18 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
 
 
 def apply(cfg: PPOConfig, values: Mapping[str, Any], source: str | Path | None) -> PPOConfig:
-    """``cfg`` with ``values`` set, each checked against the field's type."""
+    """``cfg`` with ``values`` set, each checked against the field's type (``cfg`` may be any
+    config dataclass, e.g. :class:`~deconav.agents.ddpg.DDPGConfig`)."""
+    fields = _FIELDS if type(cfg) is PPOConfig else {f.name: f for f in dataclasses.fields(cfg)}
     changes = {}
     for key, value in values.items():
-        if key not in _FIELDS:
-            raise ConfigError(source, key, f"unknown hyperparameter; known: {', '.join(_FIELDS)}")
-        changes[key] = _checked(key, value, getattr(cfg, key), source)
+        if key not in fields:
+            raise ConfigError(source, key, f"unknown hyperparameter; known: {', '.join(fields)}")
+        changes[key] = _checked(key, value, getattr(cfg, key), source, fields[key].default)
     return dataclasses.replace(cfg, **changes)
 
 
-def _checked(key: str, value: Any, current: Any, source) -> Any:
-    default = _FIELDS[key].default
+def _checked(key: str, value: Any, current: Any, source, default: Any) -> Any:
     kind = type(current if current is not None else default)
     if value is None and (default is None or key in _OPTIONAL):
         return None
@@ -267,7 +268,13 @@ def train_config(
     file: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
 ) -> PPOConfig:
-    """The configuration of a run: defaults, the variant's YAML, ``file``, then ``overrides``."""
+    """The configuration of a run: defaults, the variant's YAML, ``file``, then ``overrides``.
+
+    ``algo="ddpg"`` gives a :class:`~deconav.agents.ddpg.DDPGConfig` the same way."""
+    if algo == "ddpg":
+        from deconav.agents.ddpg import ddpg_config
+
+        return ddpg_config(file, overrides)
     shipped = variant_file(algo)
     cfg = apply(PPOConfig(), read_yaml(shipped), shipped)
     cfg = dataclasses.replace(cfg, algo=algo)

@@ -1,4 +1,7 @@
-"""A trained PPO-family model as a :class:`~deconav.planners.base.Controller`."""
+"""A trained model (PPO family or DDPG) as a :class:`~deconav.planners.base.Controller`.
+
+:func:`load_policy` reads the model file's format tag and builds the matching controller:
+:class:`PolicyController` for the PPO family, :class:`DDPGController` for DDPG."""
 
 from __future__ import annotations
 
@@ -77,6 +80,82 @@ class PolicyController:
             else:
                 a = self.agent.sample(head, self._gen)[0]
         return a.numpy()
+
+    def reset(self, info: dict[str, Any]) -> None:
+        """Nothing to reset: the policy is memoryless (stacked frames come in ``obs``)."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        return self.act_batch(np.asarray(obs)[None])[0]
+
+
+def model_format(path: str | Path) -> str | None:
+    """The ``format`` tag of a model file or run directory (None if unreadable: the controller
+    then reports why)."""
+    try:
+        saved = torch.load(model_path(path), map_location="cpu", weights_only=True)
+    except Exception:
+        return None
+    return saved.get("format") if isinstance(saved, dict) else None
+
+
+def load_policy(path: str | Path, deterministic: bool = True, seed: int = 0):
+    """The controller of a model file or run directory, PPO family or DDPG by its format tag."""
+    from deconav.agents.ddpg import MODEL_FORMAT as DDPG_MODEL_FORMAT
+
+    if model_format(path) == DDPG_MODEL_FORMAT:
+        return DDPGController(path, deterministic, seed)
+    return PolicyController(path, deterministic, seed)
+
+
+class DDPGController:
+    """Drives the robot with a DDPG actor trained by :mod:`deconav.agents.ddpg`.
+
+    The actor is rebuilt as SB3 builds it (MLP, tanh output in the [-1, 1] action box) from the
+    saved state dict; SB3 is not needed to run it. Actions are the actor's output
+    (deterministic); ``deterministic=False`` adds the run's Gaussian exploration noise.
+
+    Args:
+        path: a run directory (its ``model.pt``) or a model file.
+        deterministic: the actor's action; False adds N(0, noise_sigma) noise, clipped.
+        seed: seeds the noise when ``deterministic`` is False.
+    """
+
+    def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
+        from deconav.agents import ddpg
+
+        torch.set_num_threads(1)
+        self.path = model_path(path)
+        saved = ckpt.load(self.path, ddpg.MODEL_FORMAT)
+        self.config = ddpg.from_dict(saved["config"], self.path)
+        self.scenario: str = saved["scenario"]
+        self.obs_dim = int(saved["obs_dim"])
+        self.name = f"ddpg ({self.path})"
+        self.actor = ddpg.actor_network(self.obs_dim, int(saved["action_dim"]), self.config)
+        try:
+            self.actor.load_state_dict(saved["model"])
+        except RuntimeError as exc:
+            first = str(exc).splitlines()[0]
+            raise DecoNavError(f"{self.path}: model: does not match its config ({first})") from None
+        self.actor.eval()
+        self.deterministic = deterministic
+        self._rng = np.random.default_rng(seed)
+
+    def env_options(self) -> dict[str, Any]:
+        """Env keyword arguments the model was trained with (continuous actions, reward, ...)."""
+        from deconav.agents.ppo import env_options
+
+        return env_options(self.config)
+
+    check_env = PolicyController.check_env
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Actions in [-1, 1]^2 for a ``(n, obs_dim)`` batch."""
+        with torch.no_grad():
+            a = self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        if not self.deterministic:
+            noise = self._rng.normal(0.0, self.config.noise_sigma, a.shape)
+            a = np.clip(a + noise, -1.0, 1.0).astype(np.float32)
+        return a
 
     def reset(self, info: dict[str, Any]) -> None:
         """Nothing to reset: the policy is memoryless (stacked frames come in ``obs``)."""

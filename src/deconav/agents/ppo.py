@@ -38,7 +38,7 @@ from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.networks import ActorCritic
 from deconav.agents.run_log import Progress, RunLog
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
-from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
+from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
 from deconav.errors import DecoNavError
@@ -171,6 +171,7 @@ def train(
     wall_offset = float(state["wall_time"]) if state is not None else 0.0
     best_eval = float(state.get("best_eval", -1.0)) if state is not None else -1.0
     final_eval = None
+    eval_optimal = None  # L* of the evaluation episodes, for the path-difference ratio
 
     def save_checkpoint() -> None:
         ckpt.save_atomic(
@@ -375,7 +376,9 @@ def train(
                 before = global_step - T * N
                 if finished or _crossed(before, global_step, cfg.eval_every):
                     final_eval = evaluate(agent, sc, cfg, eval_seeds)
-                    row.update(_eval_row(final_eval))
+                    if eval_optimal is None:  # the same seeded episodes every time
+                        eval_optimal = optimal_lengths(sc, final_eval)
+                    row.update(_eval_row(final_eval, eval_optimal))
                     if final_eval.rate(SUCCESS) > best_eval:  # keep the best evaluated policy
                         best_eval = final_eval.rate(SUCCESS)
                         save_model(
@@ -434,14 +437,17 @@ def _episode_row(returns: list, lengths: list, outcomes: list) -> dict[str, floa
     }
 
 
-def _eval_row(ev: EpisodeBatch) -> dict[str, float]:
+def _eval_row(ev: EpisodeBatch, optimal: np.ndarray | None = None) -> dict[str, float]:
+    """Evaluation metrics; ``optimal`` (L* per episode) adds the path-difference ratio."""
     ok = ev.outcome == SUCCESS
+    ratio = path_ratio(ev, optimal) if optimal is not None else np.zeros(0)
     return {
         "eval_success_rate": ev.rate(SUCCESS),
         "eval_collision_rate": ev.rate(COLLISION),
         "eval_timeout_rate": ev.rate(TIMEOUT),
         "eval_return": float(ev.episode_return.mean()),
         "eval_path_length": float(ev.path_length[ok].mean()) if ok.any() else float("nan"),
+        "eval_path_ratio": float(ratio.mean()) if len(ratio) else float("nan"),
     }
 
 

@@ -17,12 +17,15 @@ METRIC_COLUMNS = (
     "episodes", "episode_return", "episode_length", "success_rate", "collision_rate",
     "timeout_rate", "reward_base", "reward_progress", "reward_heading", "reward_clearance",
     "eval_success_rate", "eval_collision_rate", "eval_timeout_rate", "eval_return",
-    "eval_path_length",
+    "eval_path_length", "eval_path_ratio",
 )  # fmt: skip
 
 
 class RunLog:
     """Appends one row per iteration to ``metrics.csv`` (and TensorBoard if enabled).
+
+    ``columns`` are the CSV's columns (PPO's :data:`METRIC_COLUMNS` unless a trainer, e.g. DDPG,
+    logs others).
 
     On resume, rows after the checkpoint's iteration (written after the last checkpoint by a run
     that then crashed) are dropped, and TensorBoard purges events after its step, so the files
@@ -30,15 +33,21 @@ class RunLog:
     """
 
     def __init__(
-        self, out: Path, tensorboard: bool, resume_iteration: int | None, resume_step: int
+        self,
+        out: Path,
+        tensorboard: bool,
+        resume_iteration: int | None,
+        resume_step: int,
+        columns: tuple[str, ...] = METRIC_COLUMNS,
     ):
         self.path = out / "metrics.csv"
+        self.columns = columns
         keep: list[dict[str, str]] = []
         if resume_iteration is not None and self.path.exists():
             with self.path.open(newline="") as f:
                 keep = [r for r in csv.DictReader(f) if int(r["iteration"]) <= resume_iteration]
         self._file = self.path.open("w", newline="")
-        self._csv = csv.DictWriter(self._file, fieldnames=METRIC_COLUMNS, extrasaction="ignore")
+        self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
         self._csv.writeheader()
         self._csv.writerows(keep)
         self._file.flush()
@@ -50,7 +59,7 @@ class RunLog:
             self._tb = SummaryWriter(str(out / "tb"), purge_step=purge)
 
     def write(self, row: dict[str, Any]) -> None:
-        self._csv.writerow({k: _fmt(row.get(k)) for k in METRIC_COLUMNS})
+        self._csv.writerow({k: _fmt(row.get(k)) for k in self.columns})
         self._file.flush()
         if self._tb is not None:
             step = int(row["global_step"])

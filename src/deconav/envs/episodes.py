@@ -93,3 +93,29 @@ def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBa
             clear[ended] = core.sim.min_clear[ended]
             running &= ~ended
     return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal)
+
+
+def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray:
+    """L* per episode: the shortest drivable path from the start to the goal's tolerance disc
+    (an episode succeeds within ``goal_tolerance``), i.e. the fast-marching geodesic distance on
+    the map's own grid with obstacles inflated by the collision radius, less the tolerance.
+    First order: about 1.5 % long round a wall end on a 2.5 cm grid (tested), so path ratios read
+    slightly low near walls."""
+    from deconav.envs.scenario import load_scenario
+    from deconav.sim.geodesic import GeodesicField
+
+    world = (scenario if isinstance(scenario, Scenario) else load_scenario(scenario)).world
+    field = GeodesicField(world.grid, world.robot.collision_radius)
+    tol = world.episode.goal_tolerance
+    out = np.empty(len(batch.seeds))
+    for k in range(len(batch.seeds)):
+        gx, gy = batch.goal[k]
+        d = field.compute(gx, gy)
+        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
+    return np.maximum(out, 1e-6)
+
+
+def path_ratio(batch: EpisodeBatch, optimal: np.ndarray) -> np.ndarray:
+    """(L - L*) / L* of the successful episodes (Fig. 11-12's path-difference ratio)."""
+    ok = batch.outcome == 1
+    return (batch.path_length[ok] - optimal[ok]) / optimal[ok]

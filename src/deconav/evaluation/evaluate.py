@@ -14,14 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from deconav.agents.policy import PolicyController, is_model
+from deconav.agents.policy import is_model, load_policy
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
-from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
+from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
-from deconav.envs.scenario import load_scenario
 from deconav.evaluation.rollout import OUTCOME_CODES, make_controller, run_episode
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
-from deconav.sim.geodesic import GeodesicField
 
 
 @dataclass
@@ -38,11 +36,9 @@ class Evaluation:
 
     def path_ratio(self) -> np.ndarray:
         """(L - L*) / L* of the successful episodes (Fig. 11-12's path-difference ratio)."""
-        ok = self.episodes.outcome == SUCCESS
-        if self.optimal_length is None or not ok.any():
+        if self.optimal_length is None:
             return np.zeros(0)
-        lstar = self.optimal_length[ok]
-        return (self.episodes.path_length[ok] - lstar) / lstar
+        return path_ratio(self.episodes, self.optimal_length)
 
     def summary(self) -> dict[str, Any]:
         """Rates with Wilson 95 % intervals, means with bootstrap 95 % intervals."""
@@ -81,7 +77,7 @@ def evaluate(
     seeds = range(seed, seed + episodes)
     t0 = time.perf_counter()
     if is_model(controller):
-        policy = PolicyController(controller)
+        policy = load_policy(controller)
         opts = policy.env_options()
         policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
@@ -89,23 +85,6 @@ def evaluate(
         batch = _run_one_by_one(scenario, controller, seeds)
     lstar = optimal_lengths(scenario, batch)
     return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar)
-
-
-def optimal_lengths(scenario: str, batch: EpisodeBatch) -> np.ndarray:
-    """L* per episode: the shortest drivable path from the start to the goal's tolerance disc
-    (an episode succeeds within ``goal_tolerance``), i.e. the fast-marching geodesic distance on
-    the map's own grid with obstacles inflated by the collision radius, less the tolerance.
-    First order: about 1.5 % long round a wall end on a 2.5 cm grid (tested), so path ratios read
-    slightly low near walls."""
-    world = load_scenario(scenario).world
-    field = GeodesicField(world.grid, world.robot.collision_radius)
-    tol = world.episode.goal_tolerance
-    out = np.empty(len(batch.seeds))
-    for k in range(len(batch.seeds)):
-        gx, gy = batch.goal[k]
-        d = field.compute(gx, gy)
-        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
-    return np.maximum(out, 1e-6)
 
 
 def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:

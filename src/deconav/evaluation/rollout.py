@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from deconav.agents.policy import PolicyController, is_model
+from deconav.agents.policy import is_model, load_policy
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.errors import DecoNavError
@@ -16,6 +16,7 @@ from deconav.planners.astar import AStarPlanner
 from deconav.planners.base import Controller
 from deconav.planners.follower import PlannerController
 from deconav.planners.reactive import GoalSeeker
+from deconav.planners.replanning import ReplanningController
 
 OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
 OUTCOME_CODES = {v: k for k, v in OUTCOME_NAMES.items()}
@@ -25,13 +26,38 @@ def _astar(core):
     return PlannerController(core, AStarPlanner(core.world.grid, core.world.robot.collision_radius))
 
 
-CONTROLLERS = {"goal-seeker": GoalSeeker, "astar": _astar}
+def _astar_replan(core):
+    planner = AStarPlanner(core.world.grid, core.world.robot.collision_radius)
+    return ReplanningController(core, planner)
+
+
+def _ompl(algorithm: str):
+    """A factory of OMPL planner + follower controllers (OMPL is imported on first use)."""
+
+    def make(core):
+        from deconav.planners.rrt import OMPLPlanner
+
+        robot = core.world.robot
+        planner = OMPLPlanner(core.world.grid, robot.collision_radius, algorithm, seed=0)
+        return PlannerController(core, planner)
+
+    return make
+
+
+CONTROLLERS = {
+    "goal-seeker": GoalSeeker,
+    "astar": _astar,
+    "astar-replan": _astar_replan,
+    "rrt": _ompl("rrt"),
+    "rrt-connect": _ompl("rrt-connect"),
+    "rrt-star": _ompl("rrt-star"),
+}
 
 
 def make_controller(name: str, env: DecoNavEnv) -> Controller:
     """A controller for ``env``: a run directory or model file, or a controller name."""
     if is_model(name):
-        policy = PolicyController(name)
+        policy = load_policy(name)
         policy.check_env(env.observation_space.shape[0], str(name))
         return policy
     if name in CONTROLLERS:
@@ -44,7 +70,7 @@ def make_controller(name: str, env: DecoNavEnv) -> Controller:
 
 def controller_env_options(name: str) -> dict[str, Any]:
     """Env options a controller needs (a trained model fixes reward, actions and frames)."""
-    return PolicyController(name).env_options() if is_model(name) else {}
+    return load_policy(name).env_options() if is_model(name) else {}
 
 
 @dataclass
@@ -71,7 +97,7 @@ def run_episode(
     obs, info = env.reset(seed=seed)
     start, goal = info["pose"], info["goal"]
     controller.reset(info)
-    frames = [env.render()] if record else []
+    frames = [_frame(env, controller)] if record else []
     total = 0.0
     min_clear = info["clearance"]
     while True:
@@ -79,7 +105,7 @@ def run_episode(
         total += reward
         min_clear = min(min_clear, info["clearance"])
         if record:
-            frames.append(env.render())
+            frames.append(_frame(env, controller))
         if terminated or truncated:
             break
     return EpisodeResult(
@@ -93,6 +119,16 @@ def run_episode(
         trail=np.asarray(env.unwrapped._trail),
         frames=frames,
     )
+
+
+def _frame(env: DecoNavEnv, controller: Controller) -> np.ndarray:
+    """The env's picture with the controller's planned paths, if it plans (newest bold)."""
+    from deconav.envs.render import draw_frame
+
+    paths = list(getattr(controller, "paths", ()))
+    if len(paths) > 8:  # the first plan and the latest replans
+        paths = paths[:1] + paths[-7:]
+    return draw_frame(env.core, 0, env.unwrapped._trail, paths=paths)
 
 
 def render_episode(
@@ -109,7 +145,7 @@ def render_episode(
     ctrl = make_controller(controller, env)
     if out.suffix.lower() == ".png":
         result = run_episode(env, ctrl, seed=seed)
-        result.frames = [env.render()]
+        result.frames = [_frame(env, ctrl)]
     else:
         result = run_episode(env, ctrl, seed=seed, record=True)
     save_frames(result.frames, out)

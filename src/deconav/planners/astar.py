@@ -173,11 +173,15 @@ class AStarPlanner:
         start: tuple[float, float],
         goal: tuple[float, float],
         detour_tolerance: float | None = None,
+        obstacles: np.ndarray | None = None,
+        obstacle_radius: float = 0.0,
     ) -> np.ndarray | None:
         """Waypoints ``(k, 2)`` in metres from start to goal, or None if the goal is unreachable.
 
         ``detour_tolerance`` overrides the planner's (``math.inf``: the widest margin that has a
-        path, as a recovery when the robot cannot thread a tight gap).
+        path, as a recovery when the robot cannot thread a tight gap). ``obstacles`` are extra
+        obstacle points (m), e.g. lidar hits, each taken as a disc of ``obstacle_radius`` and
+        inflated like the map (a costmap's obstacle layer).
 
         A start or goal inside the inflation (but not in an obstacle) is let out: the disc of
         cells around it up to the inflation radius is searched as free.
@@ -186,6 +190,8 @@ class AStarPlanner:
         tolerance = self.detour_tolerance if detour_tolerance is None else detour_tolerance
         best = None
         for inflation, blocked in self.levels:
+            if obstacles is not None and len(obstacles):
+                blocked = blocked | self._discs(obstacles, inflation + obstacle_radius)
             if blocked[sr, sc] or blocked[gr, gc]:
                 blocked = blocked.copy()
                 for r, c in ((sr, sc), (gr, gc)):
@@ -209,6 +215,22 @@ class AStarPlanner:
         pts[0] = start
         pts[-1] = goal
         return pts
+
+    def _discs(self, points: np.ndarray, radius: float) -> np.ndarray:
+        """Cells whose centre is within ``radius`` of any of ``points``."""
+        g = self.grid
+        out = np.zeros(g.shape, dtype=bool)
+        k = int(math.ceil(radius / g.resolution))
+        rows, cols = g.world_to_cell(points[:, 0], points[:, 1])
+        for r, c, (x, y) in zip(rows, cols, points, strict=True):
+            r0, r1 = max(0, r - k), min(g.shape[0], r + k + 1)
+            c0, c1 = max(0, c - k), min(g.shape[1], c + k + 1)
+            if r0 >= r1 or c0 >= c1:
+                continue
+            cy = g.origin[1] + (np.arange(r0, r1) + 0.5) * g.resolution
+            cx = g.origin[0] + (np.arange(c0, c1) + 0.5) * g.resolution
+            out[r0:r1, c0:c1] |= (cy[:, None] - y) ** 2 + (cx[None, :] - x) ** 2 < radius**2
+        return out
 
     def _free_around(self, blocked: np.ndarray, r: int, c: int, inflation: float) -> None:
         k = int(math.ceil(inflation / self.grid.resolution))

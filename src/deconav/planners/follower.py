@@ -136,18 +136,27 @@ class SafeTracker:
         self.pursuit = PurePursuit(robot.v_max, w_cap, lookahead)
         self.obstacles = np.zeros((0, 2))
         """Extra obstacle points (m), e.g. lidar hits of moving obstacles, checked with the map."""
+        self.obstacle_velocity = np.zeros((0, 2))
+        """Their estimated velocities (m/s): arcs are checked against where they will be."""
+        self.obstacle_margin = 0.0
+        """How far (m) an obstacle may reach beyond each of its points."""
 
-    def clearance_at(self, pts: np.ndarray) -> np.ndarray:
+    def clearance_at(self, pts: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """Distance to the nearest static obstacle or extra obstacle point, for points ``(..., 2)``,
-        read from the simulator's own clearance field (so "safe" here is safe there)."""
+        read from the simulator's own clearance field (so "safe" here is safe there). With
+        ``times`` (arcs ``(n, len(times), 2)``), extra obstacles move on at their velocities."""
         sim = self.core.sim
         flat = np.ascontiguousarray(pts.reshape(-1, 2), dtype=np.float64)
         d = clearance_many(
             sim.clear_field, sim.origin[0], sim.origin[1], 1.0 / sim.res, flat[:, 0], flat[:, 1]
         ).reshape(pts.shape[:-1])
         if len(self.obstacles):
-            diff = pts[..., None, :] - self.obstacles
-            d = np.minimum(d, np.sqrt((diff**2).sum(-1)).min(-1))
+            if times is None:
+                diff = pts[..., None, :] - self.obstacles
+            else:
+                moved = self.obstacles + self.obstacle_velocity * times[:, None, None]
+                diff = pts[:, :, None, :] - moved[None]
+            d = np.minimum(d, np.sqrt((diff**2).sum(-1)).min(-1) - self.obstacle_margin)
         return d
 
     def _executable(self, v: float, w: float) -> np.ndarray:
@@ -164,7 +173,7 @@ class SafeTracker:
         want = self._executable(*self.pursuit.command(pose))
         target = self.pursuit.target(pose[0], pose[1])
         cmds = np.vstack([want, self.candidates])
-        clear = self.clearance_at(arc_points(pose, cmds, self.times))
+        clear = self.clearance_at(arc_points(pose, cmds, self.times), self.times)
         now = math.dist(pose[:2], target)
         # Safe over the whole horizon first (it keeps out of dead ends); then over the next
         # control period only, which is all that safety needs without acceleration limits (it
@@ -189,7 +198,17 @@ class SafeTracker:
             w = self.candidates[:, 1]
             spins = w[(self.candidates[:, 0] == 0) & (w * alpha > 0)]
             turn = (0.0, spins[np.argmin(np.abs(spins))] if len(spins) else 0.0)
-        return 0.0, float(turn[1])
+        if not len(self.obstacles):
+            return 0.0, float(turn[1])
+        # Something is moving in: turning on the spot may not be safe; take the arc that keeps
+        # the most clearance over the next period (evade, as best one can without reversing).
+        spot = clear[:, : self._one_period].min(axis=1)
+        if self.clearance_at(arc_points(pose, np.array([turn]), self.times), self.times)[
+            0, : self._one_period
+        ].min() >= min(spot.max(), hard_floor):
+            return 0.0, float(turn[1])
+        k = int(np.argmax(spot))
+        return float(cmds[k, 0]), float(cmds[k, 1])
 
 
 class PlannerController:
@@ -215,6 +234,8 @@ class PlannerController:
         self.follower = self.tracker.pursuit
         self.stuck_steps = stuck_steps
         self.path: np.ndarray | None = None
+        self.paths: list[np.ndarray] = []
+        """Every path of the episode: the first plan and each replan (for pictures)."""
         self.replans = 0
         self._goal = np.zeros(2)
         self._anchor = np.zeros(2)
@@ -224,12 +245,14 @@ class PlannerController:
         pose, goal = info["pose"], info["goal"]
         self._goal = np.asarray(goal[:2], dtype=float)
         self._anchor, self._still, self.replans = np.asarray(pose[:2], dtype=float), 0, 0
+        self.paths = []
         self._set_path(self.planner.plan((pose[0], pose[1]), (goal[0], goal[1])))
 
     def _set_path(self, path: np.ndarray | None) -> None:
         self.path = path
         if path is not None:
             self.follower.set_path(path)
+            self.paths.append(path)
 
     def _recover(self, pose: np.ndarray) -> None:
         start, goal = (pose[0], pose[1]), (self._goal[0], self._goal[1])

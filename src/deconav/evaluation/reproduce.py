@@ -1,0 +1,208 @@
+"""``deconav reproduce``: the paper's experiments as one job list, then one report.
+
+What runs (every command is an ordinary ``deconav`` command, printed in the report beside the
+numbers it produced, and saved as ``DIR/jobs.sh`` for other backends):
+
+- training, over the profile's seeds: PPO, PPO-S, PPO-SC, PPO-SA on env1-static and env1-dynamic
+  (Fig. 8-10), DDPG on env1-static and env2-static (Fig. 11-12, Table I), PPO-S and PPO-SCA on
+  env2-static (Fig. 12, Table I: PPO-SCA is our best variant there), PPO-SA on env2-dynamic;
+- evaluation of every run on the held-out suite (suite seed 0, disjoint from the training
+  evaluation seeds), and of A*, RRT-Connect, RRT*, RRT on both static scenarios and replanning A*
+  on both dynamic ones; a 50-episode suite on env2-static mirrors Table I;
+- one trajectory picture per method.
+
+Profiles: ``full`` (the budgets our measurements need, hours), ``quick`` (same code path, fewer
+steps, under 15 minutes on 2 cores) and ``smoke`` (tiny budgets for CI: checks the report is
+complete, its numbers mean nothing). Completed jobs are reused, interrupted training resumes.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from fnmatch import fnmatch
+from pathlib import Path
+
+from deconav.evaluation.jobs import Job, as_shell, run_jobs
+
+PAPER_TABLE_I = {"PPO-S": 94.0, "DDPG": 80.0, "A*": 66.0, "RRT": 42.0}
+"""The paper's Table I: success (%) over 50 trials on static environment 2."""
+
+TRAINING = {
+    "env1-static": ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ddpg"),
+    "env1-dynamic": ("ppo", "ppo-s", "ppo-sc", "ppo-sa"),
+    "env2-static": ("ppo-s", "ppo-sca", "ddpg"),
+    "env2-dynamic": ("ppo-sa",),
+}
+PLANNERS = {
+    "env1-static": ("astar", "rrt-connect", "rrt-star", "rrt"),
+    "env2-static": ("astar", "rrt-connect", "rrt-star", "rrt"),
+    "env1-dynamic": ("astar", "astar-replan"),
+    "env2-dynamic": ("astar", "astar-replan"),
+}
+PICTURES = {
+    "env2-static": ("ppo-s", "ppo-sca", "ddpg", "astar", "rrt-connect", "rrt-star", "rrt"),
+    "env1-dynamic": ("ppo-sa", "astar-replan"),
+}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Budgets of one reproduction.
+
+    Args:
+        name: ``full``, ``quick`` or ``smoke``.
+        seeds: training seeds of every (variant, scenario).
+        steps: PPO environment steps per scenario.
+        ddpg_steps: DDPG environment steps per scenario.
+        episodes: held-out evaluation episodes per method and scenario (Wilson intervals).
+        table_episodes: episodes of the Table I suite (the paper's 50).
+        eval_every: steps between the periodic evaluations that make the curves.
+        eval_episodes: episodes of each periodic evaluation.
+        overrides: extra ``--set`` fields per (scenario, algo) pattern (``fnmatch``: ``ppo*``).
+    """
+
+    name: str
+    seeds: tuple[int, ...]
+    steps: dict[str, int]
+    ddpg_steps: dict[str, int]
+    episodes: int
+    table_episodes: int
+    eval_every: int
+    eval_episodes: int
+    overrides: dict[tuple[str, str], tuple[str, ...]] = field(default_factory=dict)
+
+
+# Constant learning rate and a smaller entropy bonus with the geodesic path hint: what took
+# PPO-SCA to 99.5 % on env2-static (docs/benchmarks.md).
+_ENV2_BEST = ("path_hint=true", "anneal_lr=false", "ent_coef=0.003")
+
+PROFILES = {
+    "full": Profile(
+        "full", (0, 1, 2),
+        {"env1-static": 600_000, "env1-dynamic": 2_000_000, "env2-static": 6_000_000,
+         "env2-dynamic": 3_000_000},
+        {"env1-static": 300_000, "env2-static": 300_000},
+        episodes=1000, table_episodes=50, eval_every=100_000, eval_episodes=100,
+        overrides={("env2-static", "ppo-sca"): _ENV2_BEST},
+    ),
+    "quick": Profile(
+        "quick", (0, 1, 2),
+        {"env1-static": 150_000, "env1-dynamic": 150_000, "env2-static": 300_000,
+         "env2-dynamic": 150_000},
+        {"env1-static": 20_000, "env2-static": 20_000},
+        episodes=200, table_episodes=50, eval_every=25_000, eval_episodes=50,
+        overrides={("env2-static", "ppo-sca"): _ENV2_BEST},
+    ),
+    "smoke": Profile(
+        "smoke", (0,),
+        dict.fromkeys(TRAINING, 4096),
+        {"env1-static": 600, "env2-static": 600},
+        episodes=4, table_episodes=3, eval_every=2048, eval_episodes=3,
+        overrides={("*", "ppo*"): ("num_envs=8", "n_steps=64"),
+                   ("*", "ddpg"): ("learning_starts=256", "num_envs=2", "log_every=200")},
+    ),
+}  # fmt: skip
+
+
+@dataclass
+class Layout:
+    """Where a reproduction keeps its files, under ``root``."""
+
+    root: Path
+
+    def run(self, scenario: str, algo: str, seed: int) -> Path:
+        return self.root / "runs" / scenario / f"{algo}-s{seed}"
+
+    def eval_json(self, scenario: str, method: str, episodes: int) -> Path:
+        return self.root / "evals" / scenario / f"{method}-{episodes}.json"
+
+    def picture(self, scenario: str, method: str) -> Path:
+        return self.root / "pictures" / f"{scenario}-{method}.png"
+
+
+def _overrides(profile: Profile, scenario: str, algo: str) -> tuple[str, ...]:
+    sets = []
+    for (sc, al), fields in profile.overrides.items():
+        if fnmatch(scenario, sc) and fnmatch(algo, al):
+            sets.extend(fields)
+    return tuple(sets)
+
+
+def build_jobs(profile: Profile, layout: Layout) -> list[Job]:
+    """Every job of the reproduction, in dependency order (training, then evaluations)."""
+    jobs: list[Job] = []
+    for scenario, algos in TRAINING.items():
+        for algo in algos:
+            for seed in profile.seeds:
+                out = layout.run(scenario, algo, seed)
+                ddpg = algo == "ddpg"
+                steps = (profile.ddpg_steps if ddpg else profile.steps)[scenario]
+                sets = [f"eval_every={profile.eval_every}",
+                        f"eval_episodes={profile.eval_episodes}", "tensorboard=false",
+                        *_overrides(profile, scenario, algo)]  # fmt: skip
+                argv = ["train", scenario, "--algo", algo, "--steps", str(steps),
+                        "--seed", str(seed), "--out", str(out), "--quiet"]  # fmt: skip
+                for s in sets:
+                    argv += ["--set", s]
+                jobs.append(Job(f"train/{scenario}/{algo}/s{seed}", tuple(argv), str(out),
+                                resume_argv=("train", "--resume", str(out), "--quiet"),
+                                cost=steps * (20 if ddpg else 1)))  # fmt: skip
+    for scenario, method, controller in _methods(profile, layout):
+        for episodes in _suites(profile, scenario):
+            path = layout.eval_json(scenario, method, episodes)
+            argv = ("eval", scenario, controller, "--episodes", str(episodes), "--seed", "0",
+                    "--json")  # fmt: skip
+            jobs.append(Job(f"eval/{scenario}/{method}/{episodes}", argv,
+                            str(path.with_suffix("")), stdout_to=str(path),
+                            cost=episodes * 100))  # fmt: skip
+    for scenario, methods in PICTURES.items():
+        for method in methods:
+            controller = str(layout.run(scenario, method, profile.seeds[0]))
+            if method in PLANNERS.get(scenario, ()):
+                controller = method
+            pic = layout.picture(scenario, method)
+            argv = ("render", scenario, controller, "--seed", "1", "--out", str(pic))
+            jobs.append(Job(f"picture/{scenario}/{method}", argv, str(pic.with_suffix(""))))
+    return jobs
+
+
+def _suites(profile: Profile, scenario: str) -> tuple[int, ...]:
+    if scenario == "env2-static":
+        return (profile.table_episodes, profile.episodes)
+    return (profile.episodes,)
+
+
+def _methods(profile: Profile, layout: Layout):
+    """``(scenario, method name, controller argument)`` of every evaluation."""
+    for scenario, algos in TRAINING.items():
+        for algo in algos:
+            for seed in profile.seeds:
+                yield scenario, f"{algo}-s{seed}", str(layout.run(scenario, algo, seed))
+    for scenario, planners in PLANNERS.items():
+        for planner in planners:
+            yield scenario, planner, planner
+
+
+def reproduce(profile_name: str, out: str | Path, workers: int = 2, echo=print) -> Path:
+    """Run (or reuse) every job of the profile and write ``out/report.md``."""
+    from deconav.evaluation.paper_report import write_paper_report
+
+    profile = PROFILES[profile_name]
+    layout = Layout(Path(out))
+    layout.root.mkdir(parents=True, exist_ok=True)
+    jobs = build_jobs(profile, layout)
+    (layout.root / "jobs.sh").write_text(as_shell(jobs))
+    echo(f"{len(jobs)} jobs ({profile.name} profile), {workers} at a time; list in "
+         f"{layout.root / 'jobs.sh'}")  # fmt: skip
+    t0 = time.perf_counter()
+    run_jobs(jobs, workers=workers, echo=echo)
+    wall = time.perf_counter() - t0
+    timing = layout.root / "wall_clock.json"
+    previous = json.loads(timing.read_text()) if timing.is_file() else {"sessions": []}
+    previous["sessions"].append({"profile": profile.name, "wall_time_s": wall, "workers": workers})
+    timing.write_text(json.dumps(previous, indent=1))
+    report = write_paper_report(profile, layout)
+    echo(f"{report}: written ({wall:.0f} s this session)")
+    return report

@@ -1,0 +1,104 @@
+"""The reproduction pipeline: job runner, curve aggregation, and the report of a smoke run."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from deconav.cli import main
+from deconav.errors import DecoNavError
+from deconav.evaluation.curves import aggregate
+from deconav.evaluation.jobs import DONE_MARK, Job, as_shell, run_jobs
+from deconav.evaluation.reproduce import PROFILES, Layout, build_jobs
+
+
+def test_jobs_run_once_and_are_reused(tmp_path):
+    out = tmp_path / "astar.json"
+    job = Job("eval/astar", ("eval", "env1-static", "astar", "--episodes", "2", "--json"),
+              str(tmp_path / "astar"), stdout_to=str(out))  # fmt: skip
+    times = run_jobs([job], workers=1, echo=lambda _: None)
+    assert set(times) == {"eval/astar"}
+    assert json.loads(out.read_text())["episodes"] == 2
+    assert (tmp_path / "astar" / DONE_MARK).is_file()
+    assert run_jobs([job], workers=1, echo=lambda _: None) == {}  # done: reused
+    assert "deconav eval env1-static astar --episodes 2 --json > " in as_shell([job])
+
+
+def test_failing_job_names_itself_and_its_log(tmp_path):
+    job = Job("eval/bad", ("eval", "no-such-scenario", "astar"), str(tmp_path / "bad"),
+              stdout_to=str(tmp_path / "bad.json"))  # fmt: skip
+    with pytest.raises(DecoNavError, match=r"eval/bad: failed \(exit 2\); see .*job.log"):
+        run_jobs([job], workers=1, echo=lambda _: None)
+    assert "no-such-scenario" in (tmp_path / "bad" / "job.log").read_text()
+    assert not (tmp_path / "bad.json").exists()  # no half-written result is left to reuse
+
+
+def test_interrupted_training_job_resumes(tmp_path):
+    run = tmp_path / "run"
+    job = Job(
+        "train", ("train", "env1-static"), str(run), resume_argv=("train", "--resume", str(run))
+    )
+    assert job.command()[3:] == ["train", "env1-static"]
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"")
+    assert job.command()[3:] == ["train", "--resume", str(run)]
+    assert job.command()[0] == sys.executable
+
+
+def test_every_profile_builds_unique_jobs_with_every_method(tmp_path):
+    for name, profile in PROFILES.items():
+        jobs = build_jobs(profile, Layout(tmp_path / name))
+        assert len({j.name for j in jobs}) == len(jobs)
+        names = " ".join(j.name for j in jobs)
+        for method in ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ppo-sca", "ddpg", "astar",
+                       "rrt-connect", "rrt-star", "rrt", "astar-replan"):  # fmt: skip
+            assert f"/{method}/" in names or f"/{method}-s0/" in names, (name, method)
+    full = build_jobs(PROFILES["full"], Layout(tmp_path / "f"))
+    table = [j for j in full if j.name.startswith("eval/env2-static/") and j.name.endswith("/50")]
+    assert len(table) >= 7  # Table I: every method on the paper's 50 trials
+
+
+def _metrics(path: Path, steps, values) -> Path:
+    path.mkdir(parents=True)
+    rows = ["global_step,eval_success_rate"] + [
+        f"{s},{v}" for s, v in zip(steps, values, strict=True)
+    ]
+    (path / "metrics.csv").write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_curves_align_runs_and_average_them(tmp_path):
+    a = _metrics(tmp_path / "a", [0, 100, 200], [0.0, 0.5, 1.0])
+    b = _metrics(tmp_path / "b", [0, 50, 150], [0.0, 0.5, 1.0])  # stops earlier, other steps
+    c = aggregate([a, b], "eval_success_rate", points=4)
+    np.testing.assert_allclose(c.steps, [0, 50, 100, 150])
+    np.testing.assert_allclose(c.per_seed[0], [0.0, 0.25, 0.5, 0.75])
+    np.testing.assert_allclose(c.per_seed[1], [0.0, 0.5, 0.75, 1.0])
+    np.testing.assert_allclose(c.mean, [0.0, 0.375, 0.625, 0.875])
+    np.testing.assert_allclose(c.low, c.per_seed.min(axis=0))  # two seeds: min-max band
+    three = aggregate([a, b, _metrics(tmp_path / "c", [0, 150], [0.0, 0.0])], "eval_success_rate")
+    assert (three.low <= three.mean + 1e-12).all() and (three.mean <= three.high + 1e-12).all()
+
+
+@pytest.mark.slow
+def test_reproduce_smoke_writes_a_complete_report(tmp_path):
+    """The whole pipeline at tiny budgets: every figure, table row and picture is there."""
+    out = tmp_path / "r"
+    assert main(["reproduce", "--profile", "smoke", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    for section in ("Fig. 8 and 9", "Fig. 10", "Fig. 11 and 12", "Table I", "Dynamic scenes",
+                    "Every evaluation", "Which of the paper's claims held", "One episode per method"):  # fmt: skip
+        assert f"## {section}" in report
+    assert "missing" not in report
+    for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
+        assert (out / target).is_file(), target
+    for row in ("| PPO-S | 94.0 |", "| DDPG | 80.0 |", "| A* | 66.0 |", "| RRT | 42.0 |"):
+        assert row in report
+    assert report.count("**held**") + report.count("**did not hold**") >= 8
+    # Run again: everything is reused, the report is rebuilt.
+    assert main(["reproduce", "--profile", "smoke", "--out", str(out)]) == 0
