@@ -4,7 +4,7 @@
 
 For every (scenario, variant): ``deconav train`` with seed 0 and the budget below, then
 ``deconav eval`` on 1000 held-out episodes (suite seed 0). Published beside each ``model.pt``:
-``config.yaml`` (the run's full config), ``eval.json`` (the summary) and ``info.json`` (seed,
+``config.yaml`` (the run's full config), ``metrics.csv`` (its learning curve), ``eval.json`` (the summary) and ``info.json`` (seed,
 steps, commit, the exact commands, wall clock). Runs live in ``runs/pretrained/`` and are reused,
 so an interrupted build continues; ``--only env2-static/ppo-sca`` rebuilds one model.
 """
@@ -23,9 +23,9 @@ from deconav.evaluation.jobs import Job, run_jobs
 
 ROOT = Path(__file__).resolve().parent.parent
 PPO = ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ppo-sca")
-STEPS = {"env1-static": 600_000, "env1-dynamic": 2_000_000, "env2-static": 4_000_000,
-         "env2-dynamic": 2_000_000}  # fmt: skip
-DDPG_STEPS = 300_000
+STEPS = {"env1-static": 600_000, "env1-dynamic": 1_500_000, "env2-static": 3_000_000,
+         "env2-dynamic": 1_500_000}  # fmt: skip
+DDPG_STEPS = 150_000
 # env2: the geodesic path hint, a constant learning rate and a smaller entropy bonus (what took
 # PPO-SCA to 99.5 %, docs/benchmarks.md).
 OVERRIDES = {"env2-static": ("path_hint=true", "anneal_lr=false", "ent_coef=0.003"),
@@ -83,6 +83,7 @@ def main() -> int:
         dest.mkdir(parents=True, exist_ok=True)
         shutil.copy2(run / "model.pt", dest / "model.pt")
         shutil.copy2(run / "config.yaml", dest / "config.yaml")
+        shutil.copy2(run / "metrics.csv", dest / "metrics.csv")  # the learning curve
         shutil.copy2(run / "eval.json", dest / "eval.json")
         mark = json.loads((run / "job.json").read_text())
         info = {

@@ -59,6 +59,33 @@ def test_detour_around_a_wall_matches_the_analytic_path():
     assert got == pytest.approx(exact, rel=0.02)
 
 
+@pytest.mark.parametrize("case", ["wall", "disc"])
+def test_optimal_length_is_within_one_percent_of_analytic_on_a_fine_map(case):
+    """L* (what the path-difference ratio divides by) against the analytic shortest path, on a
+    1 cm map: round the inflated top of a single wall, and round a single 0.3 m disc (inflated to
+    R = 0.5 m: two tangents and the arc between them). On the scenarios' 2.5 cm maps the error is
+    about 1.5 % (the test above): half of it is the obstacles' rasterisation itself."""
+    res = 0.01
+    if case == "wall":
+        shapes = [
+            {"type": "rectangle", "center": [0.0, 2.05], "size": [4.2, 0.1]},
+            {"type": "rectangle", "center": [0.0, -2.05], "size": [4.2, 0.1]},
+            {"type": "rectangle", "center": [2.05, 0.0], "size": [0.1, 4.2]},
+            {"type": "rectangle", "center": [-2.05, 0.0], "size": [0.1, 4.2]},
+            {"type": "rectangle", "center": [0.0, -0.5], "size": [0.1, 3.0]},
+        ]
+        grid = rasterize((-2.1, -2.1, 2.1, 2.1), res, shapes)
+        start, goal, exact = (-1.0, -1.0), (1.0, -1.0), around_wall_top((-1.0, -1.0))
+    else:
+        grid = rasterize((-2, -2, 2, 2), res, [{"type": "circle", "center": [0, 0], "radius": 0.3}])
+        R, d = 0.5, 1.0
+        exact = 2 * (math.sqrt(d * d - R * R) + R * (math.pi / 2 - math.acos(R / d)))
+        start, goal = (-1.0, 0.0), (1.0, 0.0)
+    field = GeodesicField(grid, clearance=0.2)
+    got = float(field.lookup(field.compute(*goal), np.array([start[0]]), np.array([start[1]]))[0])
+    assert got == pytest.approx(exact, rel=0.01)
+
+
 def test_unreachable_region_is_infinite():
     grid = rasterize(
         (-1.0, -1.0, 1.0, 1.0),

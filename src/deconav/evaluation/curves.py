@@ -88,11 +88,11 @@ def plot_curves(
             continue
         (line,) = ax.plot(c.steps, scale * c.mean, label=f"{label} (n={len(c.per_seed)})")
         ax.fill_between(c.steps, scale * c.low, scale * c.high, color=line.get_color(), alpha=0.2)
-    for label, value in (refs or {}).items():
+    styles = ("--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 3)))
+    for k, (label, value) in enumerate((refs or {}).items()):
         if value is not None and math.isfinite(value):
-            ax.axhline(scale * value, ls="--", lw=1, color="0.4")
-            ax.annotate(label, (ax.get_xlim()[0], scale * value), fontsize=7, color="0.3",
-                        xytext=(2, 2), textcoords="offset points")  # fmt: skip
+            ax.axhline(scale * value, ls=styles[k % len(styles)], lw=1.2, color="0.35",
+                       label=f"{label}: {scale * value:.3g}{' %' if percent else ''}")  # fmt: skip
     ax.set_xlabel("environment steps")
     ax.set_ylabel(ylabel + (" (%)" if percent else ""))
     ax.grid(alpha=0.3)

@@ -253,7 +253,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             figs / f"fig{11 + k}-{scenario}.png",
             [
                 (
-                    f"{scenario}: path-difference ratio of successful evaluation episodes",
+                    f"{scenario}: path-difference ratio of successes",
                     ratio,
                     "(L - L*) / L*",
                     True,
