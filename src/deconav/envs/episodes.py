@@ -31,6 +31,8 @@ class EpisodeBatch:
     """Start pose (x, y, theta) of each episode."""
     goal: np.ndarray
     """Goal (x, y) of each episode."""
+    smoothness: np.ndarray | None = None
+    """Mean |w_t - w_(t-1)| per step (rad/s) of each episode's commands, from rest."""
 
     def rate(self, outcome: int) -> float:
         """Fraction of episodes that ended with ``outcome``."""
@@ -60,7 +62,7 @@ def run_seeded_episodes(
     if not parts:
         empty = np.zeros(0)
         return EpisodeBatch(
-            seeds, empty, empty, empty, empty, empty, np.zeros((0, 3)), np.zeros((0, 2))
+            seeds, empty, empty, empty, empty, empty, np.zeros((0, 3)), np.zeros((0, 2)), empty
         )
     return EpisodeBatch(
         seeds,
@@ -68,7 +70,8 @@ def run_seeded_episodes(
     )
 
 
-_FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal")
+_FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal",
+           "smoothness")  # fmt: skip
 
 
 def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBatch:
@@ -81,10 +84,13 @@ def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBa
     ret = np.zeros(n)
     path = np.zeros(n)
     clear = np.zeros(n)
+    turn_change = np.zeros(n)
     running = np.ones(n, dtype=bool)
     while running.any():
+        w_before = core.prev_cmd[:, 1].copy()
         out = core.step(act(core.obs))
         ret[running] += out["reward"][running]
+        turn_change[running] += np.abs(core.prev_cmd[running, 1] - w_before[running])
         ended = running & (out["outcome"] != RUNNING)
         if ended.any():
             outcome[ended] = out["outcome"][ended]
@@ -92,7 +98,8 @@ def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBa
             path[ended] = core.sim.path_len[ended]
             clear[ended] = core.sim.min_clear[ended]
             running &= ~ended
-    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal)
+    smooth = turn_change / np.maximum(steps, 1)
+    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal, smooth)
 
 
 def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray:

@@ -18,6 +18,7 @@ from deconav.agents.policy import is_model, load_policy
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
+from deconav.envs.scenario import load_scenario
 from deconav.evaluation.rollout import OUTCOME_CODES, make_controller, run_episode
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
 
@@ -33,6 +34,8 @@ class Evaluation:
     wall_time: float
     optimal_length: np.ndarray | None = None
     """L*: the geodesic shortest drivable path from each start to its goal (metres)."""
+    dt: float = 0.2
+    """The scenario's control period (s), for times."""
 
     def path_ratio(self) -> np.ndarray:
         """(L - L*) / L* of the successful episodes (Fig. 11-12's path-difference ratio)."""
@@ -61,6 +64,8 @@ class Evaluation:
             "path_ratio_mean": _mean(self.path_ratio()),
             "path_ratio_ci95": list(bootstrap_mean_ci(self.path_ratio())),
             "steps_mean": _mean(ep.steps[ok]),
+            "time_to_goal_mean": _mean(ep.steps[ok] * self.dt),
+            "smoothness_mean": _mean(ep.smoothness) if ep.smoothness is not None else None,
             "min_clearance_mean": _mean(ep.min_clearance),
             "wall_time_s": self.wall_time,
         }
@@ -84,7 +89,8 @@ def evaluate(
     else:
         batch = _run_one_by_one(scenario, controller, seeds)
     lstar = optimal_lengths(scenario, batch)
-    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar)
+    dt = load_scenario(scenario).world.episode.dt
+    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar, dt)
 
 
 def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:
@@ -94,8 +100,8 @@ def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatc
     for s in seeds:
         r = run_episode(env, ctrl, seed=s)
         rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
-                     r.min_clearance, r.start, r.goal))  # fmt: skip
-    cols = list(zip(*rows, strict=True)) if rows else [[]] * 7
+                     r.min_clearance, r.start, r.goal, r.smoothness))  # fmt: skip
+    cols = list(zip(*rows, strict=True)) if rows else [[]] * 8
     return EpisodeBatch(
         np.asarray(list(seeds)),
         np.asarray(cols[0], dtype=np.int64),
@@ -105,6 +111,7 @@ def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatc
         np.asarray(cols[4], dtype=float),
         np.asarray(cols[5], dtype=float).reshape(-1, 3),
         np.asarray(cols[6], dtype=float).reshape(-1, 2),
+        np.asarray(cols[7], dtype=float),
     )
 
 
@@ -121,5 +128,9 @@ def format_summary(s: dict[str, Any]) -> str:
         lines.append(f"  path length of successes {s['path_length_mean']:.2f} m")
     if s["path_ratio_mean"] is not None:
         lines.append(f"  path-difference ratio (L - L*) / L* {100 * s['path_ratio_mean']:.1f} %")
+    if s.get("time_to_goal_mean") is not None:
+        lines.append(f"  time to goal {s['time_to_goal_mean']:.1f} s")
+    if s.get("smoothness_mean") is not None:
+        lines.append(f"  smoothness: mean |change of w| {s['smoothness_mean']:.3f} rad/s per step")
     lines.append(f"  wall time {s['wall_time_s']:.2f} s")
     return "\n".join(lines)

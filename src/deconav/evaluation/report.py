@@ -79,7 +79,11 @@ def write_report(ev: Evaluation, path: str | Path, command: str | None = None) -
             f"({100 * a:.1f} - {100 * b:.1f}) |"
         )
     if s["steps_mean"] is not None:
-        lines.append(f"| steps to goal | {s['steps_mean']:.0f} |")
+        lines.append(f"| steps to goal | {s['steps_mean']:.0f} ({s['time_to_goal_mean']:.1f} s) |")
+    if s.get("smoothness_mean") is not None:
+        lines.append(
+            f"| smoothness, mean \\|change of w\\| per step | {s['smoothness_mean']:.3f} rad/s |"
+        )
     lines.append(f"| mean minimum clearance | {s['min_clearance_mean']:.3f} m |")
     run_dir = Path(s["controller"])
     if run_dir.is_dir():

@@ -86,6 +86,8 @@ class EpisodeResult:
     """Start pose (x, y, theta)."""
     goal: np.ndarray
     """Goal (x, y)."""
+    smoothness: float
+    """Mean |w_t - w_(t-1)| per step (rad/s) of the commands, from rest."""
     trail: np.ndarray = field(repr=False)
     frames: list[np.ndarray] = field(default_factory=list, repr=False)
 
@@ -99,9 +101,13 @@ def run_episode(
     controller.reset(info)
     frames = [_frame(env, controller)] if record else []
     total = 0.0
+    turn_change = 0.0
     min_clear = info["clearance"]
+    core = env.unwrapped.core
     while True:
+        w_before = float(core.prev_cmd[0, 1])
         obs, reward, terminated, truncated, info = env.step(controller.act(obs, info))
+        turn_change += abs(float(core.prev_cmd[0, 1]) - w_before)
         total += reward
         min_clear = min(min_clear, info["clearance"])
         if record:
@@ -116,6 +122,7 @@ def run_episode(
         min_clearance=min_clear,
         start=start,
         goal=goal,
+        smoothness=turn_change / max(info["steps"], 1),
         trail=np.asarray(env.unwrapped._trail),
         frames=frames,
     )
