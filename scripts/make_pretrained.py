@@ -74,10 +74,13 @@ def main() -> int:
         for job in train_jobs + eval_jobs:
             print("deconav " + " ".join(job.argv))
         return 0
-    times = run_jobs(train_jobs, workers=args.workers)
-    run_jobs(eval_jobs, workers=args.workers)
+    # The code the models are trained with: the commit now, and whether the tree differs from it.
     commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                             cwd=ROOT).stdout.strip()  # fmt: skip
+    dirty = bool(subprocess.run(["git", "status", "--porcelain", "src"], capture_output=True,
+                                text=True, cwd=ROOT).stdout.strip())  # fmt: skip
+    times = run_jobs(train_jobs, workers=args.workers)
+    run_jobs(eval_jobs, workers=args.workers)
     for (scenario, algo, argv), tj in zip(todo, train_jobs, strict=True):
         run, dest = Path(tj.workdir), ROOT / "models" / scenario / algo
         dest.mkdir(parents=True, exist_ok=True)
@@ -92,6 +95,7 @@ def main() -> int:
             "seed": 0,
             "steps": int(argv[argv.index("--steps") + 1]),
             "commit": commit,
+            "uncommitted_changes_in_src": dirty,
             "train_command": "deconav " + " ".join(argv),
             "eval_command": f"deconav eval {scenario} models/{scenario}/{algo} "
             f"--episodes {EPISODES} --seed 0",

@@ -1,0 +1,42 @@
+"""The shipped pretrained models: complete, traceable, loadable, and as good as their record."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from deconav.agents.policy import load_policy
+from deconav.evaluation.evaluate import evaluate
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+SCENARIOS = ("env1-static", "env1-dynamic", "env2-static", "env2-dynamic")
+VARIANTS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ppo-sca", "ddpg")
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_every_pretrained_model_is_complete_and_traceable(scenario, variant):
+    d = MODELS / scenario / variant
+    for name in ("model.pt", "config.yaml", "metrics.csv", "eval.json", "info.json"):
+        assert (d / name).is_file(), d / name
+    info = json.loads((d / "info.json").read_text())
+    assert info["scenario"] == scenario and info["algo"] == variant and info["seed"] == 0
+    assert len(info["commit"]) == 40
+    assert info["train_command"].startswith(f"deconav train {scenario} --algo {variant} ")
+    summary = json.loads((d / "eval.json").read_text())
+    assert summary["episodes"] == 1000 and summary["scenario"] == scenario
+    policy = load_policy(d)
+    assert policy.scenario == scenario
+    assert (d / "model.pt").stat().st_size < 400_000  # small enough to keep in the repository
+
+
+def test_pretrained_ppo_s_does_what_its_record_says():
+    """The README's main job shows this model: its success on held-out episodes is re-measured
+    (the first 200 of the recorded 1000-episode suite) and must agree with the record."""
+    d = MODELS / "env1-static" / "ppo-s"
+    recorded = json.loads((d / "eval.json").read_text())["success_rate"]
+    ev = evaluate("env1-static", str(d), episodes=200, seed=0)
+    assert ev.summary()["success_rate"] >= recorded - 0.05
+    assert recorded >= 0.9
