@@ -74,8 +74,9 @@ class Profile:
     overrides: dict[tuple[str, str], tuple[str, ...]] = field(default_factory=dict)
 
 
-# Constant learning rate and a smaller entropy bonus with the geodesic path hint: what took
-# PPO-SCA to 99.5 % on env2-static (docs/benchmarks.md).
+# On env2, every PPO variant gets the geodesic path hint, a constant learning rate and a smaller
+# entropy bonus: what took PPO-SCA to 99.5 % on env2-static (docs/benchmarks.md), and what the
+# pretrained models use.
 _ENV2_BEST = ("path_hint=true", "anneal_lr=false", "ent_coef=0.003")
 
 PROFILES = {
@@ -85,7 +86,7 @@ PROFILES = {
          "env2-dynamic": 3_000_000},
         {"env1-static": 300_000, "env2-static": 300_000},
         episodes=1000, table_episodes=50, eval_every=100_000, eval_episodes=100,
-        overrides={("env2-static", "ppo-sca"): _ENV2_BEST},
+        overrides={("env2-*", "ppo*"): _ENV2_BEST},
     ),
     "quick": Profile(
         "quick", (0, 1, 2),
@@ -93,7 +94,7 @@ PROFILES = {
          "env2-dynamic": 150_000},
         {"env1-static": 20_000, "env2-static": 20_000},
         episodes=200, table_episodes=50, eval_every=25_000, eval_episodes=50,
-        overrides={("env2-static", "ppo-sca"): _ENV2_BEST},
+        overrides={("env2-*", "ppo*"): _ENV2_BEST},
     ),
     "smoke": Profile(
         "smoke", (0,),
