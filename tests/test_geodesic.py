@@ -12,7 +12,7 @@ from deconav.sim.geodesic import GeodesicField
 from deconav.sim.grid import OccupancyGrid, rasterize
 
 
-def room_with_wall() -> OccupancyGrid:
+def room_with_wall(resolution: float = 0.025) -> OccupancyGrid:
     """A 4 m x 4 m room with a wall from (0, -2) up to (0, 1): the way round is over its top."""
     shapes = [
         {"type": "rectangle", "center": [0.0, 2.05], "size": [4.2, 0.1]},
@@ -21,7 +21,7 @@ def room_with_wall() -> OccupancyGrid:
         {"type": "rectangle", "center": [-2.05, 0.0], "size": [0.1, 4.2]},
         {"type": "rectangle", "center": [0.0, -0.5], "size": [0.1, 3.0]},
     ]
-    return rasterize((-2.1, -2.1, 2.1, 2.1), 0.025, shapes)
+    return rasterize((-2.1, -2.1, 2.1, 2.1), resolution, shapes)
 
 
 def around_wall_top(start, corner=(-0.05, 1.0), r=0.2) -> float:
@@ -67,14 +67,7 @@ def test_optimal_length_is_within_one_percent_of_analytic_on_a_fine_map(case):
     about 1.5 % (the test above): half of it is the obstacles' rasterisation itself."""
     res = 0.01
     if case == "wall":
-        shapes = [
-            {"type": "rectangle", "center": [0.0, 2.05], "size": [4.2, 0.1]},
-            {"type": "rectangle", "center": [0.0, -2.05], "size": [4.2, 0.1]},
-            {"type": "rectangle", "center": [2.05, 0.0], "size": [0.1, 4.2]},
-            {"type": "rectangle", "center": [-2.05, 0.0], "size": [0.1, 4.2]},
-            {"type": "rectangle", "center": [0.0, -0.5], "size": [0.1, 3.0]},
-        ]
-        grid = rasterize((-2.1, -2.1, 2.1, 2.1), res, shapes)
+        grid = room_with_wall(res)
         start, goal, exact = (-1.0, -1.0), (1.0, -1.0), around_wall_top((-1.0, -1.0))
     else:
         grid = rasterize((-2, -2, 2, 2), res, [{"type": "circle", "center": [0, 0], "radius": 0.3}])

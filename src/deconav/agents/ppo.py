@@ -437,10 +437,10 @@ def _episode_row(returns: list, lengths: list, outcomes: list) -> dict[str, floa
     }
 
 
-def _eval_row(ev: EpisodeBatch, optimal: np.ndarray | None = None) -> dict[str, float]:
-    """Evaluation metrics; ``optimal`` (L* per episode) adds the path-difference ratio."""
+def _eval_row(ev: EpisodeBatch, optimal: np.ndarray) -> dict[str, float]:
+    """Evaluation metrics; ``optimal`` is L* per episode, for the path-difference ratio."""
     ok = ev.outcome == SUCCESS
-    ratio = path_ratio(ev, optimal) if optimal is not None else np.zeros(0)
+    ratio = path_ratio(ev, optimal)
     return {
         "eval_success_rate": ev.rate(SUCCESS),
         "eval_collision_rate": ev.rate(COLLISION),

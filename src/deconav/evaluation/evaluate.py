@@ -88,8 +88,9 @@ def evaluate(
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
     else:
         batch = _run_one_by_one(scenario, controller, seeds)
-    lstar = optimal_lengths(scenario, batch)
-    dt = load_scenario(scenario).world.episode.dt
+    sc = load_scenario(scenario)  # once, for L* and the control period
+    lstar = optimal_lengths(sc, batch)
+    dt = sc.world.episode.dt
     return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar, dt)
 
 

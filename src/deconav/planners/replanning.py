@@ -56,7 +56,8 @@ class ReplanningController(PlannerController):
         self.obstacle_radius = obstacle_radius
         self.static_tolerance = static_tolerance
         self.blocked_ahead = blocked_ahead
-        self.collision_radius = core.world.robot.collision_radius
+        # The tracker keeps its arcs clear of the hits, less half the reach they stand for.
+        self.tracker.obstacle_margin = obstacle_radius * 0.5
         lidar = core.world.lidar
         self._cos, self._sin = np.cos(lidar.offsets), np.sin(lidar.offsets)
         self._range_max = lidar.range_max
@@ -101,7 +102,7 @@ class ReplanningController(PlannerController):
         along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]
         pts = pts[along <= self.blocked_ahead]
         gap = np.hypot(*(pts[:, None, :] - obstacles[None]).transpose(2, 0, 1)).min()
-        return bool(gap < self.collision_radius + self.obstacle_radius)
+        return bool(gap < self.tracker.collision_radius + self.obstacle_radius)
 
     def velocities(self, hits: np.ndarray) -> np.ndarray:
         """Per-hit velocity estimates (m/s): hits are grouped into blobs (one per obstacle),
@@ -134,15 +135,14 @@ class ReplanningController(PlannerController):
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         pose = info["pose"]
         obstacles = self.hits(pose)
-        # The tracker keeps its arcs clear of where the hits will be, less their margin.
+        # The tracker checks its arcs against where the hits will be.
         self.tracker.obstacles = obstacles
         self.tracker.obstacle_velocity = self.velocities(obstacles)
-        self.tracker.obstacle_margin = self.obstacle_radius * 0.5
         self._since_plan += 1
         if self._since_plan >= self.replan_period or self._path_blocked(pose, obstacles):
             self._since_plan = 0
             path = self.planner.plan(
-                (pose[0], pose[1]), (self.goal[0], self.goal[1]),
+                (pose[0], pose[1]), (self._goal[0], self._goal[1]),
                 obstacles=obstacles, obstacle_radius=self.obstacle_radius,
             )  # fmt: skip
             if path is not None:
@@ -150,7 +150,3 @@ class ReplanningController(PlannerController):
         if self.path is None:
             return to_action(self.core, 0.0, 0.0)
         return super().act(obs, info)
-
-    @property
-    def goal(self) -> np.ndarray:
-        return self._goal
