@@ -82,7 +82,7 @@ _ENV2_BEST = ("path_hint=true", "anneal_lr=false", "ent_coef=0.003")
 PROFILES = {
     "full": Profile(
         "full", (0, 1, 2),
-        {"env1-static": 600_000, "env1-dynamic": 2_000_000, "env2-static": 6_000_000,
+        {"env1-static": 600_000, "env1-dynamic": 1_500_000, "env2-static": 3_000_000,
          "env2-dynamic": 3_000_000},
         {"env1-static": 300_000, "env2-static": 300_000},
         episodes=1000, table_episodes=50, eval_every=100_000, eval_episodes=100,
