@@ -92,13 +92,14 @@ def test_reproduce_smoke_writes_a_complete_report(tmp_path):
     assert main(["reproduce", "--profile", "smoke", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
     for section in ("Fig. 8 and 9", "Fig. 10", "Fig. 11 and 12", "Table I", "Dynamic scenes",
-                    "Every evaluation", "Which of the paper's claims held", "One episode per method"):  # fmt: skip
+                    "Aggregate over environment 1", "Every evaluation", "Which of the paper's claims held", "One episode per method"):  # fmt: skip
         assert f"## {section}" in report
     assert "missing" not in report
     for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
         assert (out / target).is_file(), target
     for row in ("| PPO-S | 94.0 |", "| DDPG | 80.0 |", "| A* | 66.0 |", "| RRT | 42.0 |"):
         assert row in report
-    assert report.count("**held**") + report.count("**did not hold**") >= 8
+    verdicts = ("**held**", "**did not hold**", "**inconclusive**")
+    assert sum(report.count(v) for v in verdicts) >= 8
     # Run again: everything is reused, the report is rebuilt.
     assert main(["reproduce", "--profile", "smoke", "--out", str(out)]) == 0

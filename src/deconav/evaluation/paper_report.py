@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from deconav.evaluation.curves import Curve, aggregate, plot_curves
+from deconav.evaluation import aggregate as agg
+from deconav.evaluation.curves import Curve, aggregate, plot_curves, read_series
 from deconav.evaluation.reproduce import (
     PAPER_TABLE_I,
     PICTURES,
@@ -200,8 +201,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         claims.append(
             (
                 f"PPO-SC learns faster than PPO-S on {scenario} (Fig. {8 if 'static' in scenario else 9}b).",
-                _beats(a["ppo-sc"], a["ppo-s"]),
-                f"mean greedy success over training: PPO-SC {_pct(a['ppo-sc'])} %, PPO-S {_pct(a['ppo-s'])} %",
+                *_faster(layout, profile, scenario, "ppo-sc", "ppo-s", a),
             )
         )
 
@@ -215,12 +215,11 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             (f"{scenario}: episode return", ret, "episode return", False, None),
             (f"{scenario}: greedy success", suc, "success", True, None),
         ]
-        a, b = _auc(suc["PPO-SA"]), _auc(suc["PPO-S"])
+        a = {"ppo-sa": _auc(suc["PPO-SA"]), "ppo-s": _auc(suc["PPO-S"])}
         claims.append(
             (
                 f"PPO-SA learns faster than PPO-S on {scenario} (Fig. 10).",
-                _beats(a, b),
-                f"mean greedy success over training: PPO-SA {_pct(a)} %, PPO-S {_pct(b)} %",
+                *_faster(layout, profile, scenario, "ppo-sa", "ppo-s", a),
             )
         )
     png = _figure(figs / "fig10.png", panels[:2])
@@ -368,6 +367,8 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 )
             )
 
+    lines += _aggregate_section(res, layout, profile)
+
     # -- every evaluation --------------------------------------------------------------------------
     lines += [
         "",
@@ -389,8 +390,9 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
 
     # -- claims ------------------------------------------------------------------------------------
     lines += ["", "## Which of the paper's claims held", ""]
+    words = {True: "held", False: "did not hold", None: "not measurable"}
     for claim, held, evidence in claims:
-        verdict = "not measurable" if held is None else ("held" if held else "did not hold")
+        verdict = words.get(held, held)  # or "inconclusive": the runs cannot tell
         lines.append(f"- **{verdict}**: {claim} ({evidence})")
 
     # -- pictures ----------------------------------------------------------------------------------
@@ -413,11 +415,102 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
     return report
 
 
-def _beats(a: float, b: float, margin: float = 0.02) -> bool | None:
-    """Whether ``a`` is higher than ``b`` by more than ``margin`` (None when either is unknown)."""
-    if not (math.isfinite(a) and math.isfinite(b)):
-        return None
-    return a > b + margin
+ENV1_ALGOS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa")
+"""The variants trained on both env1 scenarios: what the aggregate scores compare."""
+
+
+def _run_scores(res: Results, layout: Layout, profile: Profile, scenario: str, algo: str,
+                kind: str) -> list[float] | None:  # fmt: skip
+    """One score per seed: ``final`` held-out success or ``auc``, the mean greedy success over
+    training (how fast it learns). None if any seed is missing."""
+    out = []
+    for seed in profile.seeds:
+        if kind == "final":
+            s = res.one(scenario, f"{algo}-s{seed}", profile.episodes)
+            if s is None:
+                return None
+            out.append(s["success_rate"])
+        else:
+            run = layout.run(scenario, algo, seed)
+            if not (run / "metrics.csv").is_file():
+                return None
+            _, v = read_series(run, "eval_success_rate")
+            if not len(v):
+                return None
+            out.append(float(np.mean(v)))
+    return out
+
+
+def _faster(layout: Layout, profile: Profile, scenario: str, x: str, y: str, auc: dict):
+    """Verdict and evidence for "x learns faster than y": P(a run of x has the higher area under
+    its greedy-success curve) with rliable's interval; inconclusive when it straddles 1/2."""
+    res = Results(profile, layout)
+    sx = _run_scores(res, layout, profile, scenario, x, "auc")
+    sy = _run_scores(res, layout, profile, scenario, y, "auc")
+    means = f"mean greedy success over training: {LABEL[x]} {_pct(auc[x])} %, {LABEL[y]} {_pct(auc[y])} %"
+    if sx is None or sy is None:
+        return None, means
+    p = agg.probability_of_improvement(np.c_[sx], np.c_[sy])
+    v = agg.verdict(p)
+    return ("inconclusive" if v is None else v), (
+        f"{means}; P({LABEL[x]} > {LABEL[y]}) = {p.value:.2f} ({p.low:.2f} - {p.high:.2f}) over "
+        f"{len(sx)} seeds each"
+    )
+
+
+def _aggregate_section(res: Results, layout: Layout, profile: Profile) -> list[str]:
+    """IQM and mean over both env1 scenarios and every seed, and P(variant > PPO-S)."""
+    tasks = ("env1-static", "env1-dynamic")
+    lines = [
+        "",
+        "## Aggregate over environment 1 (rliable)",
+        "",
+        f"Each variant's {len(profile.seeds)} seeds x {len(tasks)} scenarios pooled: the "
+        "interquartile mean (IQM) and mean of held-out success, of learning speed (the mean "
+        "greedy success over training, the area under the curve), and the probability that a "
+        "run of the variant beats a run of PPO-S on the same scenario; 95 % stratified-bootstrap "
+        "intervals ([rliable](https://github.com/google-research/rliable)).",
+        "",
+        "| variant | final success: IQM | mean | learning speed: IQM | P(> PPO-S), final | "
+        "P(> PPO-S), speed |",
+        "|---|---|---|---|---|---|",
+    ]
+    matrices: dict[str, dict[str, np.ndarray]] = {"final": {}, "auc": {}}
+    for kind, mats in matrices.items():
+        for algo in ENV1_ALGOS:
+            cols = {t: _run_scores(res, layout, profile, t, algo, kind) for t in tasks}
+            if all(c is not None for c in cols.values()):
+                mats[algo] = agg.score_matrix(cols)  # type: ignore[arg-type]
+    if not matrices["final"] or not matrices["auc"]:
+        return [
+            *lines[:3],
+            "Aggregate scores missing: not every env1 run finished and was evaluated.",
+            "",
+        ]
+    final = agg.iqm_and_mean(matrices["final"])
+    speed = agg.iqm_and_mean(matrices["auc"])
+
+    def est(e: agg.Estimate, pct: bool = True) -> str:
+        if pct:
+            return f"{_pct(e.value)} ({_pct(e.low)} - {_pct(e.high)})"
+        return f"{e.value:.2f} ({e.low:.2f} - {e.high:.2f})"
+
+    for algo in ENV1_ALGOS:
+        if algo not in final or algo not in speed:
+            continue
+        p = {
+            kind: (
+                "-"
+                if algo == "ppo-s" or "ppo-s" not in matrices[kind]
+                else est(agg.probability_of_improvement(mats[algo], mats["ppo-s"]), pct=False)
+            )
+            for kind, mats in matrices.items()
+        }
+        lines.append(
+            f"| {LABEL[algo]} | {est(final[algo][0])} | {est(final[algo][1])} | "
+            f"{est(speed[algo][0])} | {p['final']} | {p['auc']} |"
+        )
+    return lines
 
 
 def _cpus() -> int:
