@@ -182,7 +182,8 @@ def test_tensorboard_events_are_written(tmp_path):
 
 
 @pytest.mark.slow
-def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli, sig):
     out = tmp_path / "run"
     sets = [x for k, v in TINY.items() for x in ("--set", f"{k}={v}".replace("'", ""))]
     proc = start_cli(["train", "env1-static", "--steps", "200000", "--out", str(out), *sets])
@@ -191,7 +192,7 @@ def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli):
         if (out / "metrics.csv").exists() and len(read_metrics(out)) >= 3:
             break
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 0, stderr
     assert "interrupted" in stdout

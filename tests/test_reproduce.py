@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -103,3 +104,21 @@ def test_reproduce_smoke_writes_a_complete_report(tmp_path):
     assert sum(report.count(v) for v in verdicts) >= 8
     # Run again: everything is reused, the report is rebuilt.
     assert main(["reproduce", "--profile", "smoke", "--out", str(out)]) == 0
+
+
+def test_sigterm_stops_the_runner_like_ctrl_c():
+    """`kill` (or a scheduler) must stop a reproduction as Ctrl-C does: jobs checkpoint."""
+    import os
+    import signal
+
+    from deconav.evaluation.jobs import _sigterm_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    previous = _sigterm_as_interrupt()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert signal.getsignal(signal.SIGTERM) == before

@@ -498,12 +498,15 @@ def save_model(
 
 
 class _Interrupt:
-    """Turns the first Ctrl-C into a flag the loop checks between iterations (the run then
-    checkpoints and stops cleanly); a second Ctrl-C interrupts at once."""
+    """Turns the first Ctrl-C (SIGINT) or SIGTERM, what job schedulers and ``kill`` send, into a
+    flag the loop checks between iterations (the run then checkpoints and stops cleanly); a
+    second one interrupts at once."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self):
         self.flag = False
-        self._previous = None
+        self._previous: dict = {}
 
     def _handler(self, signum, frame):
         if self.flag:
@@ -512,12 +515,13 @@ class _Interrupt:
 
     def __enter__(self):
         try:
-            self._previous = signal.signal(signal.SIGINT, self._handler)
-        except ValueError:  # not in the main thread: leave Ctrl-C alone
-            self._previous = None
+            self._previous = {s: signal.signal(s, self._handler) for s in self.SIGNALS}
+        except ValueError:  # not in the main thread: leave the signals alone
+            self._previous = {}
         return self
 
     def __exit__(self, *exc):
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        self._previous = {}
         return False

@@ -98,6 +98,7 @@ def run_jobs(
     times: dict[str, float] = {}
     env = _single_threaded_env()
     total, finished = len(todo), 0
+    previous_term = _sigterm_as_interrupt()
     try:
         while todo or running:
             while todo and len(running) < max(1, workers):
@@ -138,7 +139,24 @@ def run_jobs(
         for _, proc, *_ in running.values():
             proc.wait()
         raise
+    finally:
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
     return times
+
+
+def _sigterm_as_interrupt():
+    """Treat SIGTERM (``kill``, schedulers; a background job may have Ctrl-C ignored) as Ctrl-C:
+    the running jobs checkpoint and stop. Returns the previous handler (None off the main
+    thread)."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
 
 
 def _jsonable(job: Job) -> dict:
