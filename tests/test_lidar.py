@@ -275,9 +275,10 @@ def fixed_pose_sim(world, poses, seed=0):
     return sim
 
 
-def test_batchsim_sees_moving_disc(room_grid):
+@pytest.mark.parametrize("beams", [36, 360])  # 360: discs are cast on their angular window
+def test_batchsim_sees_moving_disc(room_grid, beams):
     spec = DiscSpec(motion="bounce", radius=0.2, speed=(0.25, 0.25), count=1)
-    world = WorldSpec(room_grid, lidar=LidarSpec(beams=36), discs=[spec])
+    world = WorldSpec(room_grid, lidar=LidarSpec(beams=beams), discs=[spec])
     poses = [[0.0, 0.0, 0.4], [-1.0, 0.5, -2.0], [1.2, -1.2, 3.0], [0.3, 1.1, 0.0]]
     placed = np.array([[1.0, 0.5], [-0.3, 0.1], [0.6, -0.7], [-0.6, 1.3]])
     sim = fixed_pose_sim(world, poses)
@@ -303,6 +304,26 @@ def test_batchsim_sees_moving_disc(room_grid):
     sim.step(np.zeros((4, 2)))
     truth = np.clip(box_range(x, y, ang), 0.12, 3.5)
     assert np.abs(sim.ranges - truth).max() <= RES
+
+
+def test_windowed_disc_casting_equals_testing_every_beam(room_grid):
+    """Dense scans test a disc only against the beams of its angular window; the result must be
+    what testing every beam gives (``scan``), tangent and near-range cases included."""
+    from deconav.sim.kernels import WINDOW_BEAMS
+
+    spec = DiscSpec(motion="bounce", radius=0.15, speed=(0.2, 0.3), count=4)
+    world = WorldSpec(room_grid, lidar=LidarSpec(beams=WINDOW_BEAMS * 6, range_max=3.5),
+                      discs=[spec])  # fmt: skip
+    sim = BatchSim(world, 64, seed=3)
+    sim.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        sim.step(np.c_[rng.uniform(0, 0.22, 64), rng.uniform(-2, 2, 64)])
+        for i in range(0, 64, 7):
+            discs = np.c_[sim.disc_pos[i], np.full(4, 0.15)][sim.disc_active[i]]
+            x, y, th = sim.pose[i]
+            full = np.clip(scan(world, [x], [y], [th], discs=discs)[0], 0.12, 3.5)
+            np.testing.assert_allclose(sim.ranges[i], full, rtol=0, atol=1e-5)
 
 
 def test_batchsim_range_min_and_range_max(room):

@@ -80,7 +80,7 @@ class BatchSim:
         self.collided = np.zeros(n, dtype=bool)
         self.reached = np.zeros(n, dtype=bool)
         self.truncated = np.zeros(n, dtype=bool)
-        self._all = np.ones(n, dtype=bool)
+        self._every = np.arange(n)
         # Below this many envs, launching threads costs more than it saves (4x at N = 1).
         self._serial = n < 16
         self._work = np.zeros((n, 4, b))  # per-env lidar scratch (directions, march state)
@@ -178,8 +178,11 @@ class BatchSim:
         """Start new episodes where ``mask`` is True (everywhere if None)."""
         w, lid, ep = self.world, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        self._launch(kernels.reset_kernel,
-            self._all if mask is None else np.ascontiguousarray(mask, dtype=bool),
+        rows = self._every if mask is None else np.flatnonzero(mask)
+        if len(rows) == 0:
+            return
+        # A few resets (the usual autoreset) are cheaper on this thread than on the pool.
+        self._launch(kernels.reset_kernel, len(rows) < 16 or self._serial, rows,
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
             self.start_cands, self.goal_cands, self.disc_cands,
@@ -203,7 +206,7 @@ class BatchSim:
         """
         r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        self._launch(kernels.step_kernel,
+        self._launch(kernels.step_kernel, self._serial,
             np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
@@ -217,8 +220,8 @@ class BatchSim:
             self.collided, self.reached, self.truncated,
         )  # fmt: skip
 
-    def _launch(self, kernel, *args) -> None:
-        if not self._serial:
+    def _launch(self, kernel, serial: bool, *args) -> None:
+        if not serial:
             kernel(*args)
             return
         threads = numba.get_num_threads()

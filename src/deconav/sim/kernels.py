@@ -189,8 +189,54 @@ def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
                 t[b] = hit
 
 
+# Above this many beams a disc is tested only against the beams in its angular window (one
+# atan2 and asin per disc); below it testing every beam is cheaper.
+WINDOW_BEAMS = 64
+
+
+@njit(cache=True, inline="always")
+def _cast_disc_window(x, y, th, bc, bs, cx, cy, r, rmax, t):
+    """:func:`_cast_disc_beams` for evenly spaced beams (beam b at ``th + 2 pi b / B``): only the
+    beams within the disc's angular half-width ``asin(r / d)`` of its bearing can hit it."""
+    n_beams = bc.shape[0]
+    dx = cx - x
+    dy = cy - y
+    d = math.hypot(dx, dy)
+    if d <= r:
+        for b in range(n_beams):
+            t[b] = 0.0  # the sensor is inside the disc
+        return
+    if d - r >= rmax:
+        return  # out of range: every beam already reads at most rmax
+    half = math.asin(r / d)
+    spacing = _TWO_PI / n_beams
+    bearing = math.atan2(dy, dx) - th
+    k0 = int(math.floor((bearing - half) / spacing)) - 1  # one beam of slack each side, so
+    k1 = int(math.ceil((bearing + half) / spacing)) + 1  # rounding never drops a tangent hit
+    count = min(k1 - k0 + 1, n_beams)
+    fx = -dx
+    fy = -dy
+    cc = d * d - r * r
+    for j in range(count):
+        b = (k0 + j) % n_beams  # numba follows Python: never negative
+        p = fx * bc[b] + fy * bs[b]
+        disc = p * p - cc
+        if p < 0.0 and disc >= 0.0:
+            hit = -p - math.sqrt(disc)
+            if hit < t[b]:
+                t[b] = hit
+
+
 @njit(cache=True, inline="always")
 def _wrap(a):
+    """``a`` wrapped to [-pi, pi). Angles here are at most a turn or two out, so subtracting
+    turns beats a floating-point modulo; far-out (or non-finite) values take the modulo."""
+    if -math.pi <= a < math.pi:
+        return a
+    if -3.0 * math.pi <= a < 3.0 * math.pi:
+        a = a - _TWO_PI if a >= math.pi else a + _TWO_PI
+        if -math.pi <= a < math.pi:
+            return a
     return (a + math.pi) % _TWO_PI - math.pi
 
 
@@ -229,9 +275,14 @@ def _sense(
         bc[b] = ct * beam_cos[b] - st * beam_sin[b]
         bs[b] = st * beam_cos[b] + ct * beam_sin[b]
     _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
+    windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     for m in range(n_disc):
         if disc_active[i, m]:
-            _cast_disc_beams(x, y, bc, bs, disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m], t)
+            cx, cy, r = disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m]
+            if windowed:
+                _cast_disc_window(x, y, th, bc, bs, cx, cy, r, range_max, t)
+            else:
+                _cast_disc_beams(x, y, bc, bs, cx, cy, r, t)
     for b in range(beam_cos.shape[0]):
         r = t[b]
         if noise_std > 0.0 and r < range_max:
@@ -398,7 +449,7 @@ def step_kernel(
 
 @njit(cache=True, parallel=True)
 def reset_kernel(
-    mask, pose, vel, goal, steps, rng, path_len, min_clear,
+    rows, pose, vel, goal, steps, rng, path_len, min_clear,
     clear, march, ox, oy, res, inv_res,
     start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
@@ -408,17 +459,15 @@ def reset_kernel(
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
     ranges, clearance, goal_dist, heading_err,
 ):  # fmt: skip
-    """Start a new episode in every environment where ``mask`` is set, then sense it.
+    """Start a new episode in environments ``rows`` (indices), then sense them.
 
     Order: moving obstacles first, then a start clear of them, then a goal at least
     ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
     candidates were prepared by :class:`BatchSim`), so every episode can be solved.
     """
-    n = pose.shape[0]
     n_disc = disc_pos.shape[1]
-    for i in prange(n):
-        if not mask[i]:
-            continue
+    for k in prange(rows.shape[0]):
+        i = rows[k]
         for m in range(n_disc):
             r = disc_radius[m]
             sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
