@@ -199,7 +199,9 @@ def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli, sig):
     saved = torch.load(out / "checkpoint.pt", weights_only=True)
     assert 0 < saved["global_step"] < 200_000
     assert len(read_metrics(out)) == saved["iteration"]
-    done = start_cli(["train", "env1-static", "--resume", str(out), "--steps", "4096", "--quiet"])
+    # With or without the scenario: the run directory knows it (`deconav reproduce` omits it).
+    scenario = ["env1-static"] if sig == signal.SIGINT else []
+    done = start_cli(["train", *scenario, "--resume", str(out), "--steps", "4096", "--quiet"])
     stdout, stderr = done.communicate(timeout=300)
     assert done.returncode == 0, stderr
     steps = [int(r["global_step"]) for r in read_metrics(out)]

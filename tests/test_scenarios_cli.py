@@ -129,6 +129,11 @@ def test_cli_errors_exit_2_with_one_line(tmp_path, capsys):
     assert "bad.yaml" in err and err.count("\n") == 0
     assert main(["render", "env1-static", "nobody", "--out", str(tmp_path / "a.png")]) == 2
     assert "nobody" in capsys.readouterr().err
+    assert main(["train", "--steps", "10"]) == 2  # no scenario and nothing to resume
+    assert "SCENARIO" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "none")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "config.yaml" in err and err.count("\n") == 0
 
 
 def test_cli_scenarios_lists_every_scenario():

@@ -46,7 +46,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 "--resume continues a run with its own config; drop --config/--set/--seed/--out"
             )
         out, cfg, resume = args.resume, None, True
+        if args.scenario is None:
+            args.scenario = _run_scenario(args.resume)
     else:
+        if args.scenario is None:
+            raise DecoNavError("train: give a SCENARIO (or --resume DIR)")
         if args.seed is not None:
             overrides["seed"] = args.seed
         if args.steps is not None:
@@ -68,6 +72,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
     print(line)
     return 0
+
+
+def _run_scenario(run_dir: str) -> str:
+    """The scenario a run directory was trained on, from its ``config.yaml``."""
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(run_dir) / "config.yaml"
+    try:
+        scenario = (yaml.safe_load(path.read_text()) or {}).get("scenario")
+    except (OSError, yaml.YAMLError) as e:
+        raise DecoNavError(f"{path}: cannot read the run's config ({e})") from e
+    if not isinstance(scenario, str):
+        raise DecoNavError(f"{path}: field 'scenario' missing; give the SCENARIO as well")
+    return scenario
 
 
 def _stem(scenario: str) -> str:
@@ -147,7 +167,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_scenarios)
 
     t = sub.add_parser("train", help="train a PPO-family or DDPG policy")
-    t.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
+    t.add_argument(
+        "scenario",
+        nargs="?",
+        help="built-in scenario name or scenario / map_server YAML path (with --resume: the run's)",
+    )
     t.add_argument("--algo", default="ppo-s", help="ppo, ppo-s, ppo-sc, ppo-sa, ppo-sca or ddpg")
     t.add_argument("--steps", type=int, help="environment steps (default: the config's)")
     t.add_argument("--seed", type=int, help="run seed (default 0)")
