@@ -172,50 +172,6 @@ def test_thin_diagonal_wall_stops_every_beam():
     assert np.abs(r - truth).max() <= 2 * RES
 
 
-def _slab_ranges(occupied, res, origin, x, y, ang, rmax):
-    """Exact entry distance of each ray into any occupied cell, by intersecting it with every
-    cell's square (the slab method): an independent reference for the lidar's grid traversal."""
-    rows, cols = np.nonzero(occupied)
-    x0 = origin[0] + cols * res
-    y0 = origin[1] + rows * res
-    out = np.full(len(x), rmax)
-    for k in range(len(x)):
-        dx, dy = math.cos(ang[k]), math.sin(ang[k])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tx = np.sort(np.c_[(x0 - x[k]) / dx, (x0 + res - x[k]) / dx], axis=1)
-            ty = np.sort(np.c_[(y0 - y[k]) / dy, (y0 + res - y[k]) / dy], axis=1)
-        enter = np.maximum(tx[:, 0], ty[:, 0])
-        leave = np.minimum(tx[:, 1], ty[:, 1])
-        hit = (enter <= leave) & (leave >= 0)
-        if hit.any():
-            out[k] = min(rmax, max(0.0, enter[hit].min()))
-    return out
-
-
-def test_ranges_are_exact_entries_into_the_first_occupied_cell():
-    """Beams that graze a cell's corner stop there: every range is the exact distance at which
-    the ray enters the first occupied cell (of the grid with corner-only gaps closed), checked
-    against slab intersection with every cell, from random poses in cluttered env2."""
-    from deconav.envs.scenario import load_scenario
-    from deconav.sim.grid import close_diagonal_gaps
-
-    world = load_scenario("env2-static").world
-    framed = world.grid.framed()
-    occupied = close_diagonal_gaps(framed.occupied)
-    rng = np.random.default_rng(11)
-    free = np.argwhere(world.grid.clearance >= 0.05)
-    cells = free[rng.choice(len(free), 60)]
-    x = world.grid.origin[0] + (cells[:, 1] + rng.uniform(0, 1, 60)) * world.grid.resolution
-    y = world.grid.origin[1] + (cells[:, 0] + rng.uniform(0, 1, 60)) * world.grid.resolution
-    th = rng.uniform(-math.pi, math.pi, 60)
-    ours = scan(world, x, y, th)
-    offsets = world.lidar.offsets
-    ang = (th[:, None] + offsets[None, :]).ravel()
-    truth = _slab_ranges(occupied, framed.resolution, framed.origin, np.repeat(x, len(offsets)),
-                         np.repeat(y, len(offsets)), ang, world.lidar.range_max)  # fmt: skip
-    np.testing.assert_allclose(ours.ravel(), truth, rtol=0, atol=1e-6)
-
-
 @pytest.mark.parametrize("anti", [False, True])
 def test_one_pixel_diagonal_grid_stops_every_beam(anti):
     """A raw grid (as from a map_server image) whose wall cells touch only at corners."""

@@ -83,9 +83,8 @@ class BatchSim:
         self._every = np.arange(n)
         # Below this many envs, launching threads costs more than it saves (4x at N = 1).
         self._serial = n < 16
-        # Per-env lidar scratch: beam directions, ranges and ray state; beam lists and cells.
-        self._work = np.zeros((n, kernels.WORK_ROWS, b))
-        self._act = np.zeros((n, kernels.LIST_ROWS, b), dtype=np.int64)
+        self._work = np.zeros((n, 4, b))  # per-env lidar scratch (directions, march state)
+        self._act = np.zeros((n, b), dtype=np.int64)
 
         dt = ep.dt
         self._dv = robot.accel_max * dt if math.isfinite(robot.accel_max) else 1e9
@@ -266,8 +265,8 @@ def scan(
     offsets = world.lidar.offsets if beam_offsets is None else np.asarray(beam_offsets, float)
     d = np.zeros((0, 3)) if discs is None else np.asarray(discs, dtype=np.float64).reshape(-1, 3)
     out = np.zeros((xs.shape[0], offsets.shape[0]))
-    work = np.zeros((xs.shape[0], kernels.WORK_ROWS, offsets.shape[0]))
-    act = np.zeros((xs.shape[0], kernels.LIST_ROWS, offsets.shape[0]), dtype=np.int64)
+    work = np.zeros((xs.shape[0], 4, offsets.shape[0]))
+    act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
     kernels.scan_kernel(
         xs, ys, ths, _march_field(grid), grid.origin[0], grid.origin[1], float(grid.resolution),
         1.0 / grid.resolution, np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),

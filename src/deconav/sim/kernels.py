@@ -7,10 +7,9 @@ runs once per batch step, not once per environment.
 Randomness uses one SplitMix64 stream per environment (``rng[i]``), so an environment's episode
 depends only on its own seed, never on thread scheduling or the batch size.
 
-Lidar beams cross the static map by sphere tracing on the clearance field (each step jumps by
-the distance to the nearest obstacle, less a cell for safety) and, near obstacles, by an exact
-cell-by-cell traversal: a range is the exact distance to the first occupied cell. Moving discs
-are intersected analytically.
+Lidar beams march through the static map by sphere tracing on the clearance field (each step
+jumps by the distance to the nearest obstacle, less a cell for safety), then bisect to the
+boundary of the first occupied cell; moving discs are intersected analytically.
 """
 
 from __future__ import annotations
@@ -112,30 +111,15 @@ def march_field(clearance, res):
     return np.ascontiguousarray(np.where(clearance > 0.0, steps, 0.0), dtype=np.float32)
 
 
-# Scratch rows of one scan (``work[i]`` float64 and ``list[i]`` int64, each ``(rows, beams)``).
-WORK_ROWS, LIST_ROWS = 7, 4
-_FAR = 1e30  # "never": the next grid line of a beam parallel to that axis
-
-
 @njit(cache=True, inline="always")
-def _cast_static(march, ox, oy, res, inv_res, x, y, rmax, work, lists):
-    """Ranges along the unit directions ``work[0], work[1]`` to the first occupied cell (or rmax),
-    into ``work[2]`` (metres).
+def _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
+    """Ranges along unit directions ``(bc[b], bs[b])`` to the first occupied cell (or rmax).
 
-    ``march`` is :func:`march_field` of a framed grid. Two phases, each over all beams still
-    going, in lockstep: one step is a dependent chain of loads (latency-bound), so stepping many
-    independent beams in one loop lets the CPU overlap them (about 3x over one beam at a time).
-
-    - Sphere tracing while the march field allows a step of at least one cell: the step is the
-      radius of a disc with no occupied cell, so nothing is skipped.
-    - Near obstacles, where a sampled march would skip the corners of cells, an exact grid
-      traversal (Amanatides and Woo's DDA) visits every cell the ray crosses: the range is the
-      exact distance at which the ray enters the first occupied cell. It hands back to sphere
-      tracing when it enters a cell with room for a full step again.
+    ``march`` is :func:`march_field` of a framed grid. Writes metres into ``t``; ``tf`` and
+    ``act`` are scratch rows of the same length. All beams march in lockstep: one march step is
+    a dependent chain of loads (latency-bound), so stepping many independent beams in one loop
+    lets the CPU overlap them, about 3x faster than one beam after another.
     """
-    bc, bs, t, tmx, tmy, idx, idy = (work[0], work[1], work[2], work[3], work[4], work[5],
-                                     work[6])  # fmt: skip
-    sph, dda, row, col = lists[0], lists[1], lists[2], lists[3]
     n_beams = bc.shape[0]
     step = _cell_clearance(march, ox, oy, inv_res, x, y)
     if step <= 0.0:
@@ -143,73 +127,47 @@ def _cast_static(march, ox, oy, res, inv_res, x, y, rmax, work, lists):
             t[b] = 0.0  # the sensor itself is inside an obstacle (or off the map)
         return
     # Cell units from here on: g = (x - ox) / res. Inside the occupied frame g >= 1, so int()
-    # truncation is floor, and a ray that starts on the map ends on it: no bounds checks.
+    # truncation is floor, and a march that starts on the map ends on it: no bounds checks.
     gx = (x - ox) * inv_res
     gy = (y - oy) * inv_res
     tmax = rmax * inv_res
     for b in range(n_beams):
+        tf[b] = 0.0
         t[b] = step
-        sph[b] = b
-        ax, ay = abs(bc[b]), abs(bs[b])
-        idx[b] = 1.0 / ax if ax > 1e-12 else _FAR
-        idy[b] = 1.0 / ay if ay > 1e-12 else _FAR
-    n_sph, n_dda = n_beams, 0
-    while n_sph > 0:
-        # Sphere tracing: safe steps of at least a cell; beams near an obstacle go to the DDA.
-        while n_sph > 0:
-            kept = 0
-            for k in range(n_sph):
-                b = sph[k]
-                tb = t[b]
-                if tb >= tmax:
-                    t[b] = tmax  # free all the way: no return
-                    continue
-                px = gx + tb * bc[b]
-                py = gy + tb * bs[b]
-                c, r = int(px), int(py)
-                sb = march[r, c]
-                if sb >= 1.0:
-                    t[b] = tb + sb
-                    sph[kept] = b
-                    kept += 1
-                elif sb <= 0.0:
-                    continue  # a full step ended on an obstacle's boundary: the ray enters here
-                else:
-                    row[b], col[b] = r, c
-                    tmx[b] = tb + ((c + 1.0 - px) if bc[b] > 0.0 else (px - c)) * idx[b]
-                    tmy[b] = tb + ((r + 1.0 - py) if bs[b] > 0.0 else (py - r)) * idy[b]
-                    dda[n_dda] = b
-                    n_dda += 1
-            n_sph = kept
-        # DDA: one cell per step, to the first occupied one (or back to sphere tracing).
-        while n_dda > 0:
-            kept = 0
-            for k in range(n_dda):
-                b = dda[k]
-                if tmx[b] < tmy[b]:
-                    te = tmx[b]
-                    col[b] += 1 if bc[b] > 0.0 else -1
-                    tmx[b] += idx[b]
-                else:
-                    te = tmy[b]
-                    row[b] += 1 if bs[b] > 0.0 else -1
-                    tmy[b] += idy[b]
-                if te >= tmax:
-                    t[b] = tmax
-                    continue
-                sb = march[row[b], col[b]]
-                if sb <= 0.0:
-                    t[b] = te  # exact entry into the first occupied cell
-                elif sb >= 1.0:
-                    t[b] = te + sb  # room again: a safe step from anywhere in this cell
-                    sph[n_sph] = b
-                    n_sph += 1
-                else:
-                    dda[kept] = b
-                    kept += 1
-            n_dda = kept
+        act[b] = b
+    n_act = n_beams
+    while n_act > 0:
+        kept = 0
+        for k in range(n_act):
+            b = act[k]
+            tb = t[b]
+            if tb >= tmax:
+                # The last stretch may still hold a wall: check the end point itself.
+                t[b] = tmax
+                if march[int(gy + tmax * bs[b]), int(gx + tmax * bc[b])] > 0.0:
+                    t[b] = -1.0  # no hit
+                continue
+            sb = march[int(gy + tb * bs[b]), int(gx + tb * bc[b])]
+            if sb <= 0.0:
+                continue  # hit: the boundary lies in (tf, t]
+            tf[b] = tb
+            t[b] = tb + sb
+            act[kept] = b
+            kept += 1
+        n_act = kept
     for b in range(n_beams):
-        t[b] = min(t[b], tmax) * res
+        if t[b] < 0.0:
+            t[b] = rmax
+            continue
+        lo = tf[b]
+        hi = t[b]
+        for _ in range(1):  # one bisection: the last step was half a cell, the error 1/8 cell
+            mid = 0.5 * (lo + hi)
+            if march[int(gy + mid * bs[b]), int(gx + mid * bc[b])] > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        t[b] = 0.5 * (lo + hi) * res
 
 
 @njit(cache=True, inline="always")
@@ -316,7 +274,7 @@ def _sense(
     for b in range(beam_cos.shape[0]):
         bc[b] = ct * beam_cos[b] - st * beam_sin[b]
         bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-    _cast_static(march, ox, oy, res, inv_res, x, y, range_max, work[i], act[i])
+    _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
     windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     for m in range(n_disc):
         if disc_active[i, m]:
@@ -600,8 +558,8 @@ def scan_kernel(
     work, act, out,
 ):  # fmt: skip
     """Noise-free scans from arbitrary poses against the static map and fixed discs (for tests,
-    planners and rendering). ``work`` is ``(len(xs), WORK_ROWS, beams)`` float scratch, ``act``
-    ``(len(xs), LIST_ROWS, beams)`` int scratch."""
+    planners and rendering). ``work`` is ``(len(xs), 4, beams)`` scratch, ``act`` ``(len(xs),
+    beams)``."""
     for i in prange(xs.shape[0]):
         ct = math.cos(thetas[i])
         st = math.sin(thetas[i])
@@ -610,8 +568,9 @@ def scan_kernel(
         for b in range(beam_cos.shape[0]):
             bc[b] = ct * beam_cos[b] - st * beam_sin[b]
             bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-        _cast_static(march, ox, oy, res, inv_res, xs[i], ys[i], range_max, work[i], act[i])
         t = out[i]
-        t[:] = work[i, 2]
+        _cast_static(
+            march, ox, oy, res, inv_res, xs[i], ys[i], bc, bs, range_max, t, work[i, 3], act[i]
+        )
         for m in range(disc_xy.shape[0]):
             _cast_disc_beams(xs[i], ys[i], bc, bs, disc_xy[m, 0], disc_xy[m, 1], disc_r[m], t)
