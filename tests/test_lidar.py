@@ -172,6 +172,55 @@ def test_thin_diagonal_wall_stops_every_beam():
     assert np.abs(r - truth).max() <= 2 * RES
 
 
+def _slab_ranges(occupied, res, origin, x, y, ang, rmax):
+    """Exact entry distance of each ray into any occupied cell, by intersecting it with every
+    cell's square (the slab method): an independent reference for the lidar's march."""
+    rows, cols = np.nonzero(occupied)
+    x0 = origin[0] + cols * res
+    y0 = origin[1] + rows * res
+    out = np.full(len(x), rmax)
+    for k in range(len(x)):
+        dx, dy = math.cos(ang[k]), math.sin(ang[k])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = np.sort(np.c_[(x0 - x[k]) / dx, (x0 + res - x[k]) / dx], axis=1)
+            ty = np.sort(np.c_[(y0 - y[k]) / dy, (y0 + res - y[k]) / dy], axis=1)
+        enter = np.maximum(tx[:, 0], ty[:, 0])
+        leave = np.minimum(tx[:, 1], ty[:, 1])
+        hit = (enter <= leave) & (leave >= 0)
+        if hit.any():
+            out[k] = min(rmax, max(0.0, enter[hit].min()))
+    return out
+
+
+def test_ranges_against_exact_entry_into_the_first_occupied_cell():
+    """From random poses in cluttered env2, against slab intersection with every cell (of the
+    grid with corner-only gaps closed): a beam never stops short of the first occupied cell by
+    more than the final bisection's 1/8 cell, and at least 99 % are within 1/8 cell of it. The
+    rest read too far: a sampled march can step past the corner of a cell the ray only clips
+    (0.38 % of beams on env2; an exact traversal fixed it but cost 30 % of the scan time)."""
+    from deconav.envs.scenario import load_scenario
+    from deconav.sim.grid import close_diagonal_gaps
+
+    world = load_scenario("env2-static").world
+    framed = world.grid.framed()
+    occupied = close_diagonal_gaps(framed.occupied)
+    rng = np.random.default_rng(11)
+    free = np.argwhere(world.grid.clearance >= 0.05)
+    n = 100
+    cells = free[rng.choice(len(free), n)]
+    x = world.grid.origin[0] + (cells[:, 1] + rng.uniform(0, 1, n)) * world.grid.resolution
+    y = world.grid.origin[1] + (cells[:, 0] + rng.uniform(0, 1, n)) * world.grid.resolution
+    th = rng.uniform(-math.pi, math.pi, n)
+    ours = scan(world, x, y, th).ravel()
+    offsets = world.lidar.offsets
+    ang = (th[:, None] + offsets[None, :]).ravel()
+    truth = _slab_ranges(occupied, framed.resolution, framed.origin, np.repeat(x, len(offsets)),
+                         np.repeat(y, len(offsets)), ang, world.lidar.range_max)  # fmt: skip
+    err = (ours - truth) / framed.resolution
+    assert err.min() >= -0.125 - 1e-9
+    assert np.mean(np.abs(err) <= 0.125 + 1e-9) >= 0.99
+
+
 @pytest.mark.parametrize("anti", [False, True])
 def test_one_pixel_diagonal_grid_stops_every_beam(anti):
     """A raw grid (as from a map_server image) whose wall cells touch only at corners."""
