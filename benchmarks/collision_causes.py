@@ -1,0 +1,87 @@
+"""Why a learned policy collides in a dynamic scene: with the static map, or with a moving disc,
+and if a disc, which of the two closed the gap.
+
+    python benchmarks/collision_causes.py env1-dynamic models/env1-dynamic/ppo-sca --episodes 500
+
+At the step of each collision (the seeded held-out suite of ``deconav eval``, suite seed 0) the
+nearest obstacle is classified:
+
+- ``static``: the map itself is closer than the collision distance (a wall, block or column);
+- ``robot drove in``: a disc, and the robot's speed toward it exceeded the disc's speed toward
+  the robot (the policy steered into it or did not brake);
+- ``disc ran in``: a disc that came at the robot faster than the robot moved toward it (from the
+  side or behind: a robot that cannot reverse can only avoid these early).
+
+Prints the counts and shares, and where the disc was (ahead: within 60 degrees of the heading).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+from deconav.agents.policy import load_policy
+from deconav.envs.core import COLLISION, RUNNING, NavCore
+from deconav.sim.kernels import clearance_many
+
+
+def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 0) -> dict:
+    policy = load_policy(controller)
+    seeds = [seed + k for k in range(episodes)]
+    core = NavCore(scenario, episodes, seed=seeds, **policy.env_options())
+    core.reset()
+    sim = core.sim
+    radius = sim.world.robot.collision_radius
+    ox, oy = sim.origin
+    running = np.ones(episodes, dtype=bool)
+    counts = {"static": 0, "robot drove in": 0, "disc ran in": 0}
+    ahead = 0
+    n_coll = n_done = 0
+    while running.any():
+        out = core.step(policy.act_batch(core.obs))
+        ended = running & (out["outcome"] != RUNNING)
+        for i in np.flatnonzero(ended & (out["outcome"] == COLLISION)):
+            n_coll += 1
+            x, y, th = sim.pose[i]
+            static = clearance_many(sim.clear_field, ox, oy, 1.0 / sim.res,
+                                    np.array([x]), np.array([y]))[0]  # fmt: skip
+            if static < radius:
+                counts["static"] += 1
+                continue
+            active = np.flatnonzero(sim.disc_active[i])
+            rel = sim.disc_pos[i, active] - [x, y]
+            gap = np.hypot(*rel.T) - sim.disc_radius[active]
+            m = int(np.argmin(gap))
+            u = rel[m] / max(np.hypot(*rel[m]), 1e-9)  # robot -> disc
+            robot_in = sim.vel[i, 0] * (math.cos(th) * u[0] + math.sin(th) * u[1])
+            disc_in = -float(sim.disc_vel[i, active[m]] @ u)
+            counts["robot drove in" if robot_in >= disc_in else "disc ran in"] += 1
+            bearing = math.atan2(u[1], u[0]) - th
+            if abs((bearing + math.pi) % (2 * math.pi) - math.pi) <= math.radians(60):
+                ahead += 1
+        n_done += int(ended.sum())
+        running &= ~ended
+    discs = counts["robot drove in"] + counts["disc ran in"]
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        "episodes": episodes,
+        "collisions": n_coll,
+        "collision_rate": n_coll / episodes,
+        "causes": counts,
+        "shares": {k: (v / n_coll if n_coll else 0.0) for k, v in counts.items()},
+        "disc_ahead_share": ahead / discs if discs else 0.0,
+    }
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("scenario")
+    p.add_argument("controller", help="run directory or model file of a learned policy")
+    p.add_argument("--episodes", type=int, default=500)
+    p.add_argument("--seed", type=int, default=0)
+    a = p.parse_args()
+    print(json.dumps(collision_causes(a.scenario, a.controller, a.episodes, a.seed), indent=1))
