@@ -161,6 +161,7 @@ def test_driving_straight_ends_in_a_collision_at_contact(seed):
 
 @settings(max_examples=4, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
+@example(seed=2**31 - 1)  # a disc wedged in a corner once stood still here for good
 def test_moving_discs_stay_in_the_room_and_out_of_walls(seed):
     name = "env2-dynamic"
     sim, truth = sim_of(name, 8), truth_of(name)

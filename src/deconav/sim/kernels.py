@@ -330,13 +330,27 @@ def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
             vx, vy = -vx, -vy
     else:
         vx, vy = -vx, -vy
-    disc_vel[i, m, 0] = vx
-    disc_vel[i, m, 1] = vy
-    nx = x + vx * dt
-    ny = y + vy * dt
-    if _disc_clear(clear, ox, oy, inv_res, nx, ny, r):
-        disc_pos[i, m, 0] = nx
-        disc_pos[i, m, 1] = ny
+    # In a corner the reflected step can be blocked too: then back the way it came, then sideways
+    # (without this a disc could stay wedged for good, its velocity flipping between two walls).
+    ux = disc_vel[i, m, 0]
+    uy = disc_vel[i, m, 1]
+    for k in range(4):
+        if k == 1:
+            vx, vy = -ux, -uy
+        elif k == 2:
+            vx, vy = -uy, ux
+        elif k == 3:
+            vx, vy = uy, -ux
+        nx = x + vx * dt
+        ny = y + vy * dt
+        if _disc_clear(clear, ox, oy, inv_res, nx, ny, r):
+            disc_vel[i, m, 0] = vx
+            disc_vel[i, m, 1] = vy
+            disc_pos[i, m, 0] = nx
+            disc_pos[i, m, 1] = ny
+            return
+    disc_vel[i, m, 0] = -ux  # boxed in this step: try the way back first next time
+    disc_vel[i, m, 1] = -uy
 
 
 @njit(cache=True, inline="always")
