@@ -201,7 +201,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         claims.append(
             (
                 f"PPO-SC learns faster than PPO-S on {scenario} (Fig. {8 if 'static' in scenario else 9}b).",
-                *_faster(layout, profile, scenario, "ppo-sc", "ppo-s", a),
+                *_faster(res, scenario, "ppo-sc", "ppo-s", a),
             )
         )
 
@@ -219,7 +219,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         claims.append(
             (
                 f"PPO-SA learns faster than PPO-S on {scenario} (Fig. 10).",
-                *_faster(layout, profile, scenario, "ppo-sa", "ppo-s", a),
+                *_faster(res, scenario, "ppo-sa", "ppo-s", a),
             )
         )
     png = _figure(figs / "fig10.png", panels[:2])
@@ -367,7 +367,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 )
             )
 
-    lines += _aggregate_section(res, layout, profile)
+    lines += _aggregate_section(res)
 
     # -- every evaluation --------------------------------------------------------------------------
     lines += [
@@ -419,19 +419,18 @@ ENV1_ALGOS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa")
 """The variants trained on both env1 scenarios: what the aggregate scores compare."""
 
 
-def _run_scores(res: Results, layout: Layout, profile: Profile, scenario: str, algo: str,
-                kind: str) -> list[float] | None:  # fmt: skip
+def _run_scores(res: Results, scenario: str, algo: str, kind: str) -> list[float] | None:
     """One score per seed: ``final`` held-out success or ``auc``, the mean greedy success over
     training (how fast it learns). None if any seed is missing."""
     out = []
-    for seed in profile.seeds:
+    for seed in res.profile.seeds:
         if kind == "final":
-            s = res.one(scenario, f"{algo}-s{seed}", profile.episodes)
+            s = res.one(scenario, f"{algo}-s{seed}", res.profile.episodes)
             if s is None:
                 return None
             out.append(s["success_rate"])
         else:
-            run = layout.run(scenario, algo, seed)
+            run = res.layout.run(scenario, algo, seed)
             if not (run / "metrics.csv").is_file():
                 return None
             _, v = read_series(run, "eval_success_rate")
@@ -441,12 +440,11 @@ def _run_scores(res: Results, layout: Layout, profile: Profile, scenario: str, a
     return out
 
 
-def _faster(layout: Layout, profile: Profile, scenario: str, x: str, y: str, auc: dict):
+def _faster(res: Results, scenario: str, x: str, y: str, auc: dict):
     """Verdict and evidence for "x learns faster than y": P(a run of x has the higher area under
     its greedy-success curve) with rliable's interval; inconclusive when it straddles 1/2."""
-    res = Results(profile, layout)
-    sx = _run_scores(res, layout, profile, scenario, x, "auc")
-    sy = _run_scores(res, layout, profile, scenario, y, "auc")
+    sx = _run_scores(res, scenario, x, "auc")
+    sy = _run_scores(res, scenario, y, "auc")
     means = f"mean greedy success over training: {LABEL[x]} {_pct(auc[x])} %, {LABEL[y]} {_pct(auc[y])} %"
     if sx is None or sy is None:
         return None, means
@@ -458,14 +456,14 @@ def _faster(layout: Layout, profile: Profile, scenario: str, x: str, y: str, auc
     )
 
 
-def _aggregate_section(res: Results, layout: Layout, profile: Profile) -> list[str]:
+def _aggregate_section(res: Results) -> list[str]:
     """IQM and mean over both env1 scenarios and every seed, and P(variant > PPO-S)."""
     tasks = ("env1-static", "env1-dynamic")
     lines = [
         "",
         "## Aggregate over environment 1 (rliable)",
         "",
-        f"Each variant's {len(profile.seeds)} seeds x {len(tasks)} scenarios pooled: the "
+        f"Each variant's {len(res.profile.seeds)} seeds x {len(tasks)} scenarios pooled: the "
         "interquartile mean (IQM) and mean of held-out success, of learning speed (the mean "
         "greedy success over training, the area under the curve), and the probability that a "
         "run of the variant beats a run of PPO-S on the same scenario; 95 % stratified-bootstrap "
@@ -478,7 +476,7 @@ def _aggregate_section(res: Results, layout: Layout, profile: Profile) -> list[s
     matrices: dict[str, dict[str, np.ndarray]] = {"final": {}, "auc": {}}
     for kind, mats in matrices.items():
         for algo in ENV1_ALGOS:
-            cols = {t: _run_scores(res, layout, profile, t, algo, kind) for t in tasks}
+            cols = {t: _run_scores(res, t, algo, kind) for t in tasks}
             if all(c is not None for c in cols.values()):
                 mats[algo] = agg.score_matrix(cols)  # type: ignore[arg-type]
     if not matrices["final"] or not matrices["auc"]:
