@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import gymnasium as gym
@@ -170,3 +171,45 @@ def test_log_lidar_scale_is_monotone_and_in_bounds():
     for row in range(8):
         assert np.all(np.diff(log.obs[row, :b][order[row]]) >= -1e-6)
     assert log.single_observation_space.contains(log.obs[0])
+
+
+def test_obstacle_tracks_in_the_robot_frame_nearest_first():
+    """Hand-placed discs: positions and velocities rotated into the robot frame, far ones zero."""
+    from deconav.envs.core import NavCore
+
+    core = NavCore("env1-dynamic", 1, seed=0, obstacle_tracks=2)
+    core.reset()
+    b = core.world.lidar.beams
+    assert core.frame_dim == b + 6 + 2 * 5
+    assert core.single_observation_space.contains(core.obs[0])
+    s = core.sim
+    s.pose[0] = (0.0, 0.0, math.pi / 2)  # facing +y
+    # Disc 0 ahead at 1 m moving toward the robot; disc 1 to the right at 0.5 m moving right
+    # (away, along world +x); disc 2 beyond range (3.5 m from its surface).
+    s.disc_pos[0] = [(0.0, 1.0), (0.5, 0.0), (3.8, 0.0)]
+    s.disc_vel[0] = [(0.0, -0.3), (0.2, 0.0), (0.0, 0.0)]
+    s.disc_active[0] = True
+    tracks = core.obstacle_tracks([0]).reshape(2, 5)
+    v = core.track_speed
+    assert v == pytest.approx(0.3)  # the scenario's fastest disc
+    r = core.world.lidar.range_max
+    # Nearest first: disc 1 (surface 0.35 m) at robot-frame (0, -0.5), moving to the robot's
+    # right (-y); then disc 0 (0.85 m) at (1, 0), moving toward the robot (-x).
+    np.testing.assert_allclose(tracks[0], [1, 0, -0.5 / r, 0, -0.2 / v], atol=1e-6)
+    np.testing.assert_allclose(tracks[1], [1, 1 / r, 0, -0.3 / v, 0], atol=1e-6)
+    s.disc_active[0, 1] = False  # inactive (not yet appeared) and out of range: no track
+    s.disc_pos[0, 0] = (0.0, 3.8)
+    np.testing.assert_array_equal(core.obstacle_tracks([0]), 0.0)
+
+
+def test_obstacle_tracks_reach_the_policy_and_static_scenes_give_zeros():
+    env = DecoNavEnv("env1-static", obstacle_tracks=3)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (24 + 6 + 15,)
+    np.testing.assert_array_equal(obs[-15:], 0.0)  # no moving obstacles at all
+    env = DecoNavEnv("env1-dynamic", obstacle_tracks=3, frame_stack=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+    with pytest.raises(Exception, match="obstacle_tracks"):
+        DecoNavEnv("env1-static", obstacle_tracks=-1)

@@ -55,6 +55,9 @@ class PPOConfig:
     paper's observation)."""
     lidar_scale: str = "linear"
     """Lidar in the observation: ``linear`` (r / r_max) or ``log`` (finer near obstacles)."""
+    obstacle_tracks: int = 0
+    """Observe the k nearest moving obstacles' positions and velocities, as a people tracker
+    reports them (not the paper's observation; see :class:`~deconav.envs.core.EnvConfig`)."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

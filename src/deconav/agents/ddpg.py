@@ -102,6 +102,8 @@ class DDPGConfig:
     """Observe the direction of the shortest path to the goal (not the paper's observation)."""
     lidar_scale: str = "linear"
     """Lidar in the observation: ``linear`` or ``log``."""
+    obstacle_tracks: int = 0
+    """Observe the k nearest moving obstacles' positions and velocities (not the paper's)."""
     reward_scale: float = 0.1
     """Rewards are multiplied by this for learning (as PPO's): Q-values near unit size."""
 

@@ -54,6 +54,8 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
         "lidar_scale": cfg.lidar_scale,
         "path_hint": cfg.path_hint,
     }
+    if cfg.obstacle_tracks:
+        opts["obstacle_tracks"] = cfg.obstacle_tracks
     if cfg.beams is not None:
         opts["beams"] = cfg.beams
     return opts

@@ -44,6 +44,13 @@ class EnvConfig:
     """Append the direction of the shortest drivable path to the goal (the downhill direction of
     the static map's geodesic distance, relative to the heading, / pi): what a global planner
     gives a local one. Not the paper's observation; off by default."""
+    obstacle_tracks: int = 0
+    """Append the k nearest moving obstacles as a people/cart tracker reports them, nearest
+    first: ``[seen, x / range_max, y / range_max, vx / track_speed, vy / track_speed]`` each, in
+    the robot frame (x ahead, y left), velocity over ground rotated into that frame, position of
+    the disc's centre; ``seen`` = 1 for an active disc whose surface is within the lidar's range,
+    else the row is zeros. Occlusion is ignored (a tracker that keeps a track behind another
+    obstacle). A velocity cue a single lidar frame lacks; not the paper's observation; 0 = off."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -71,6 +78,8 @@ def env_config(
         raise ConfigError(None, "action_type", "use 'discrete' or 'continuous'")
     if cfg.frame_stack < 1:
         raise ConfigError(None, "frame_stack", "must be at least 1")
+    if not isinstance(cfg.obstacle_tracks, int) or cfg.obstacle_tracks < 0:
+        raise ConfigError(None, "obstacle_tracks", "must be a whole number >= 0")
     if cfg.lidar_scale not in ("linear", "log"):
         raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
     return cfg
@@ -81,8 +90,12 @@ class NavCore:
 
     Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
     ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
-    w / w_max, previous commanded v / v_max, previous commanded w / w_max]``.
+    w / w_max, previous commanded v / v_max, previous commanded w / w_max]``, then the path
+    hint (1 value) and the obstacle tracks (5 per track) when switched on.
     """
+
+    #: Values per obstacle track: seen, x, y, vx, vy.
+    TRACK_VALUES = 5
 
     def __init__(
         self,
@@ -102,7 +115,11 @@ class NavCore:
         self.num_envs = num_envs
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
-        self.frame_dim = world.lidar.beams + 6 + int(cfg.path_hint)
+        self.track_offset = world.lidar.beams + 6 + int(cfg.path_hint)
+        self.frame_dim = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
+        # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
+        speeds = [d.speed[1] for d in world.discs]
+        self.track_speed = max([robot.v_max, *speeds])
         self.obs_dim = self.frame_dim * cfg.frame_stack
         x0, x1, y0, y1 = world.grid.extent
         self.goal_scale = math.hypot(x1 - x0, y1 - y0)
@@ -120,6 +137,9 @@ class NavCore:
         low[[b + 1, b + 3, b + 5]] = -1.0  # heading error, w, previous w
         if cfg.path_hint:
             low[b + 6] = -1.0
+        for k in range(cfg.obstacle_tracks):  # x, y, vx, vy of each track
+            j = self.track_offset + self.TRACK_VALUES * k
+            low[j + 1 : j + 5] = -1.0
         high = np.ones(self.frame_dim, dtype=np.float32)
         self.single_observation_space = spaces.Box(
             np.tile(low, cfg.frame_stack), np.tile(high, cfg.frame_stack), dtype=np.float32
@@ -177,6 +197,8 @@ class NavCore:
         ]
         if self.config.path_hint:
             parts.append((self.path_heading(rows) / math.pi)[:, None])
+        if self.config.obstacle_tracks:
+            parts.append(self.obstacle_tracks(rows))
         return np.concatenate(parts, axis=1, dtype=np.float32)
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
@@ -190,6 +212,35 @@ class NavCore:
         dy = look(self.geodesic_maps, which, x, y + h) - look(self.geodesic_maps, which, x, y - h)
         ang = np.arctan2(-dy, -dx) - th
         return (ang + math.pi) % (2 * math.pi) - math.pi
+
+    def obstacle_tracks(self, rows: np.ndarray | slice) -> np.ndarray:
+        """The ``(n, 5 k)`` track values of :attr:`EnvConfig.obstacle_tracks`, nearest first."""
+        k = self.config.obstacle_tracks
+        s = self.sim
+        pose = s.pose[rows]
+        n = len(pose)
+        out = np.zeros((n, k, self.TRACK_VALUES), dtype=np.float32)
+        if s.disc_pos.shape[1] == 0:
+            return out.reshape(n, -1)
+        th = pose[:, 2:3]
+        c, sn = np.cos(th), np.sin(th)
+        rel = s.disc_pos[rows] - pose[:, None, :2]
+        vel = s.disc_vel[rows]
+        # World frame to robot frame: rotate by -theta.
+        x, y = c * rel[..., 0] + sn * rel[..., 1], -sn * rel[..., 0] + c * rel[..., 1]
+        vx, vy = c * vel[..., 0] + sn * vel[..., 1], -sn * vel[..., 0] + c * vel[..., 1]
+        surface = np.hypot(x, y) - s.disc_radius
+        seen = s.disc_active[rows] & (surface <= self.world.lidar.range_max)
+        order = np.argsort(np.where(seen, surface, np.inf), axis=1, kind="stable")[:, :k]
+        m = order.shape[1]
+        pick = np.take_along_axis
+        r_max, v_scale = self.world.lidar.range_max, self.track_speed
+        fields = (seen, x / r_max, y / r_max, vx / v_scale, vy / v_scale)
+        for f, values in enumerate(fields):
+            out[:, :m, f] = pick(values, order, axis=1)
+        out[:, :m] *= out[:, :m, :1]  # rows of unseen discs are all zeros
+        np.clip(out, -1.0, 1.0, out=out)
+        return out.reshape(n, -1)
 
     def _push_frame(self) -> None:
         f = self.frame_dim
