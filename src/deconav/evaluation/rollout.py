@@ -17,6 +17,7 @@ from deconav.planners.base import Controller
 from deconav.planners.follower import PlannerController
 from deconav.planners.reactive import GoalSeeker
 from deconav.planners.replanning import ReplanningController
+from deconav.planners.spacetime import PredictiveController
 
 OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
 OUTCOME_CODES = {v: k for k, v in OUTCOME_NAMES.items()}
@@ -48,6 +49,7 @@ CONTROLLERS = {
     "goal-seeker": GoalSeeker,
     "astar": _astar,
     "astar-replan": _astar_replan,
+    "predictive": PredictiveController,
     "rrt": _ompl("rrt"),
     "rrt-connect": _ompl("rrt-connect"),
     "rrt-star": _ompl("rrt-star"),

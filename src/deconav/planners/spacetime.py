@@ -1,0 +1,190 @@
+"""Search over time for the robot's own discrete actions, around moving discs whose path is given.
+
+    poses at t --(every action, the simulator's unicycle step)--> poses at t + 1
+        --> drop those within the collision distance of the map or a disc (at t + 1)
+        --> merge poses in the same cell (5 cm, 1/32 turn), keep the ``beam`` nearest the goal
+        (drivable distance) --> ... until the goal is reached or ``steps`` run out
+
+With the discs' true future this is an oracle (``benchmarks/dynamic_oracle.py``: is an episode
+solvable at all?); with a tracker's constant-velocity prediction over a short horizon, redone
+every step, it is a model-predictive controller (:class:`PredictiveController`). Merging and the
+beam cap can miss a solution, never invent one: a sequence it returns is collision-free against
+the discs it was given.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from deconav.envs.core import NavCore
+from deconav.sim.geodesic import GeodesicField
+from deconav.sim.kernels import clearance_many
+
+CELL = 0.05
+"""Poses closer than this (m) in x and y, and in the same heading bin, are merged."""
+HEADINGS = 32
+"""Heading bins for merging."""
+
+
+def advance(x, y, th, v, w, dt: float):
+    """The simulator's exact unicycle step (an arc, or a line when w = 0), for arrays."""
+    turning = np.abs(w) > 1e-9
+    th2 = th + w * dt
+    ws = np.where(turning, w, 1.0)
+    x2 = np.where(turning, x + v / ws * (np.sin(th2) - np.sin(th)), x + v * dt * np.cos(th))
+    y2 = np.where(turning, y - v / ws * (np.cos(th2) - np.cos(th)), y + v * dt * np.sin(th))
+    th2 = np.where(turning, th2, th)
+    return x2, y2, (th2 + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class SearchResult:
+    """What :func:`search` found."""
+
+    actions: list[int]
+    """Action indices from the start: to the goal if ``reached``, else to the best pose left."""
+    reached: bool
+    """The sequence ends at the goal."""
+    survived: int
+    """Steps the sequence stays collision-free (its length)."""
+
+
+def search(
+    start: tuple[float, float, float],
+    goal: tuple[float, float],
+    actions: np.ndarray,
+    core: NavCore,
+    steps: int,
+    discs: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    goal_distance: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    beam: int,
+) -> SearchResult:
+    """Breadth-first search over ``steps`` steps of ``actions`` (an ``(A, 2)`` table of (v, w)).
+
+    Args:
+        start: robot pose (x, y, theta).
+        goal: goal centre; reached within the scenario's goal tolerance.
+        actions: the velocity command of each discrete action.
+        core: the env core whose map, robot and step period are searched.
+        steps: how many steps ahead to search.
+        discs: ``discs(t)`` gives the centres ``(m, 2)`` and radii ``(m,)`` of the moving discs
+            after step ``t`` (0-based).
+        goal_distance: drivable distance to the goal at arrays of points (ranks poses).
+        beam: most poses kept per step.
+    """
+    sim, world = core.sim, core.world
+    radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
+    ox, oy = sim.origin
+    inv_res = 1.0 / sim.res
+    gx, gy = goal
+    xs, ys, ths = (np.array([c], dtype=np.float64) for c in start)
+    history: list[tuple[np.ndarray, np.ndarray]] = []
+    n_act = len(actions)
+
+    def trace(k: int, last: int | None) -> list[int]:
+        seq = [] if last is None else [last]
+        p = k
+        for par, a in reversed(history):
+            seq.append(int(a[p]))
+            p = int(par[p])
+        return seq[::-1]
+
+    for t in range(steps):
+        parent = np.repeat(np.arange(len(xs)), n_act)
+        act = np.tile(np.arange(n_act), len(xs))
+        x, y, th = advance(
+            xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
+        )
+        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y)
+        centres, radii = discs(t)
+        for (cx, cy), r in zip(centres, radii, strict=True):
+            clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
+        ok = clear >= radius
+        reached = ok & (np.hypot(x - gx, y - gy) < tol)
+        if reached.any():
+            k = int(np.flatnonzero(reached)[0])
+            seq = trace(int(parent[k]), int(act[k]))
+            return SearchResult(seq, True, len(seq))
+        if not ok.any():  # every move collides: the best is the longest survival so far
+            if not history:
+                return SearchResult([], False, 0)
+            h = goal_distance(xs, ys)
+            return SearchResult(trace(int(np.argmin(h)), None), False, t)
+        x, y, th, parent, act = x[ok], y[ok], th[ok], parent[ok], act[ok]
+        key = (
+            np.floor(x / CELL).astype(np.int64) * 100_003
+            + np.floor(y / CELL).astype(np.int64) * 101
+            + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
+        )
+        _, keep = np.unique(key, return_index=True)
+        h = goal_distance(x[keep], y[keep])
+        order = np.argsort(h, kind="stable")[:beam]
+        keep = keep[order]
+        xs, ys, ths = x[keep], y[keep], th[keep]
+        history.append((parent[keep], act[keep]))
+    return SearchResult(trace(0, None), False, steps)  # kept poses are sorted: 0 is nearest
+
+
+class PredictiveController:
+    """Model-predictive control around tracked moving obstacles, on the policy's actions.
+
+    Every step it takes the moving discs a tracker would report (active, surface within the
+    lidar's range; the same ones as the ``obstacle_tracks`` observation), predicts each at
+    constant velocity for ``horizon`` steps, inflated by ``growth`` per step for the prediction's
+    error, searches with :func:`search` for the sequence that ends nearest the goal (or reaches
+    it) without touching the map or a predicted disc, and takes its first action. When every
+    sequence collides within the horizon it takes the one that collides last.
+
+    Args:
+        core: the env's NavCore (map, robot, tracked discs).
+        horizon: steps predicted and searched (15 = 3 s at the scenarios' 0.2 s period).
+        beam: most poses kept per search step.
+        growth: metres added to each predicted disc's radius per step ahead.
+    """
+
+    def __init__(self, core: NavCore, horizon: int = 15, beam: int = 1500, growth: float = 0.01):
+        if core.action_table is None:
+            raise ValueError("the predictive controller drives the discrete action set")
+        self.core = core
+        self.name = "predictive"
+        self.horizon, self.beam, self.growth = horizon, beam, growth
+        world = core.world
+        self._geodesic = GeodesicField(world.grid, world.robot.collision_radius)
+        self._field = None
+
+    def reset(self, info: dict[str, Any]) -> None:
+        gx, gy = self.core.sim.goal[0]
+        self._field = self._geodesic.compute(gx, gy)
+
+    def _tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sim = self.core.sim
+        x, y = sim.pose[0, :2]
+        pos, vel = sim.disc_pos[0], sim.disc_vel[0]
+        surface = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - sim.disc_radius
+        seen = sim.disc_active[0] & (surface <= self.core.world.lidar.range_max)
+        return pos[seen], vel[seen], sim.disc_radius[seen]
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        core = self.core
+        pos, vel, radii = self._tracks()
+        dt = core.world.episode.dt
+        growth = self.growth
+
+        def discs(t: int):
+            return pos + vel * (dt * (t + 1)), radii + growth * (t + 1)
+
+        def goal_distance(x, y):
+            return self._geodesic.lookup(self._field, x, y)
+
+        res = search(
+            tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
+            self.horizon, discs, goal_distance, self.beam,
+        )  # fmt: skip
+        if not res.actions:  # boxed in this very step: stand still
+            return int(np.flatnonzero((core.action_table == 0).all(axis=1))[0])
+        return res.actions[0]
