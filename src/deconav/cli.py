@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
     e.add_argument(
         "controller",
-        help="run directory, model file, or goal-seeker, astar, astar-replan, rrt, rrt-connect, rrt-star",
+        help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
     )
     e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
@@ -198,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
     r.add_argument(
         "controller",
-        help="run directory, model file, or goal-seeker, astar, astar-replan, rrt, rrt-connect, rrt-star",
+        help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
     )
     r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
     r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
