@@ -213,6 +213,14 @@ class NavCore:
         ang = np.arctan2(-dy, -dx) - th
         return (ang + math.pi) % (2 * math.pi) - math.pi
 
+    def tracked_discs(self, rows: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray]:
+        """``(surface distance, seen)`` of every moving disc, ``(n, m)`` each: seen = active and
+        its surface within the lidar's range (what a tracker reports; occlusion ignored)."""
+        s = self.sim
+        rel = s.disc_pos[rows] - s.pose[rows, None, :2]
+        surface = np.hypot(rel[..., 0], rel[..., 1]) - s.disc_radius
+        return surface, s.disc_active[rows] & (surface <= self.world.lidar.range_max)
+
     def obstacle_tracks(self, rows: np.ndarray | slice) -> np.ndarray:
         """The ``(n, 5 k)`` track values of :attr:`EnvConfig.obstacle_tracks`, nearest first."""
         k = self.config.obstacle_tracks
@@ -229,8 +237,7 @@ class NavCore:
         # World frame to robot frame: rotate by -theta.
         x, y = c * rel[..., 0] + sn * rel[..., 1], -sn * rel[..., 0] + c * rel[..., 1]
         vx, vy = c * vel[..., 0] + sn * vel[..., 1], -sn * vel[..., 0] + c * vel[..., 1]
-        surface = np.hypot(x, y) - s.disc_radius
-        seen = s.disc_active[rows] & (surface <= self.world.lidar.range_max)
+        surface, seen = self.tracked_discs(rows)
         order = np.argsort(np.where(seen, surface, np.inf), axis=1, kind="stable")[:, :k]
         m = order.shape[1]
         pick = np.take_along_axis

@@ -163,11 +163,8 @@ class PredictiveController:
 
     def _tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sim = self.core.sim
-        x, y = sim.pose[0, :2]
-        pos, vel = sim.disc_pos[0], sim.disc_vel[0]
-        surface = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - sim.disc_radius
-        seen = sim.disc_active[0] & (surface <= self.core.world.lidar.range_max)
-        return pos[seen], vel[seen], sim.disc_radius[seen]
+        seen = self.core.tracked_discs(slice(0, 1))[1][0]
+        return sim.disc_pos[0, seen], sim.disc_vel[0, seen], sim.disc_radius[seen]
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
         core = self.core
