@@ -2,6 +2,7 @@
 
     deconav scenarios                                  list the scenarios
     deconav train SCENARIO --algo ppo-s [--steps N]    train a PPO-family (or --algo ddpg) policy
+    deconav imitate SCENARIO --teacher predictive      DAgger: a policy imitates a controller
     deconav eval SCENARIO RUN_DIR [--episodes N]       evaluate on a seeded episode suite
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
     deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
@@ -71,6 +72,42 @@ def _cmd_train(args: argparse.Namespace) -> int:
             f"timeout {ev.rate(TIMEOUT):.0%} on {len(ev.outcome)} episodes"
         )
     print(line)
+    return 0
+
+
+def _cmd_imitate(args: argparse.Namespace) -> int:
+    import functools
+
+    from deconav.agents.config import parse_overrides, train_config
+    from deconav.agents.imitation import ImitationConfig, imitate
+    from deconav.evaluation.rollout import CONTROLLERS
+
+    if args.teacher not in CONTROLLERS:
+        raise DecoNavError(
+            f"{args.teacher}: --teacher: unknown controller; use one of {', '.join(sorted(CONTROLLERS))}"
+        )
+    options = parse_overrides(args.teacher_option)
+    teacher = functools.partial(CONTROLLERS[args.teacher], **options)
+    name = " ".join([args.teacher, *(f"{k}={v}" for k, v in options.items())])
+    if args.resume:
+        out, cfg, icfg = args.resume, None, None
+        if args.scenario is None:
+            args.scenario = _run_scenario(args.resume)
+    else:
+        if args.scenario is None:
+            raise DecoNavError("imitate: give a SCENARIO (or --resume DIR)")
+        cfg = train_config(args.algo, args.config, parse_overrides(args.set))
+        icfg = ImitationConfig(
+            rounds=args.rounds, episodes_per_round=args.episodes, seed=args.seed,
+            workers=args.workers,
+        )  # fmt: skip
+        out = args.out or f"runs/{_stem(args.scenario)}-imitate-{args.teacher}-s{args.seed}"
+    result = imitate(args.scenario, teacher, cfg, icfg, out, name, resume=bool(args.resume))
+    print(
+        f"{result.out}: {result.rounds_done} rounds, {result.samples:,} labelled states, best eval "
+        f"success {result.best_eval:.0%} ({result.wall_time:.0f} s); start PPO from it with "
+        f"--set init_model={result.out}/best.pt"
+    )
     return 0
 
 
@@ -181,6 +218,28 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress output")
     t.set_defaults(func=_cmd_train)
+
+    im = sub.add_parser("imitate", help="DAgger: a PPO-family policy imitates a controller")
+    im.add_argument(
+        "scenario", nargs="?", help="scenario name or YAML path (with --resume: the run's)"
+    )
+    im.add_argument(
+        "--teacher", default="predictive", help="controller to imitate (default predictive)"
+    )
+    im.add_argument(
+        "--teacher-option", action="append", metavar="KEY=VALUE",
+        help="keyword argument of the teacher, e.g. beam=250",
+    )  # fmt: skip
+    im.add_argument("--algo", default="ppo-sca", help="variant whose networks the student has")
+    im.add_argument("--config", help="YAML file of the student's hyperparameters")
+    im.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one field")
+    im.add_argument("--rounds", type=int, default=6, help="DAgger rounds (default 6)")
+    im.add_argument("--episodes", type=int, default=100, help="episodes per round (default 100)")
+    im.add_argument("--workers", type=int, default=2, help="collection processes (default 2)")
+    im.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    im.add_argument("--out", help="run directory (default runs/SCENARIO-imitate-TEACHER-sSEED)")
+    im.add_argument("--resume", metavar="DIR", help="continue the run in DIR after its last round")
+    im.set_defaults(func=_cmd_imitate)
 
     e = sub.add_parser("eval", help="evaluate a controller on a seeded episode suite")
     e.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")

@@ -128,6 +128,15 @@ class PPOConfig:
     aux_logvar_max: float = 5.0
     """Upper clamp of the predicted log-variance."""
 
+    # -- starting point --------------------------------------------------------------------------
+    init_model: str = ""
+    """A model file or run directory whose weights start the run (e.g. a student of
+    ``deconav imitate``); its observation, actions and networks must match. Empty: a fresh
+    orthogonal initialisation."""
+    actor_frozen_steps: int = 0
+    """For this many steps at the start only the critic (and auxiliary heads) learn: a critic that
+    starts cold would otherwise unlearn a good ``init_model`` policy with noisy advantages."""
+
     # -- logging, evaluation, checkpoints ------------------------------------------------------
     eval_every: int = 100_000
     """Evaluate the greedy policy every this many steps (0 = only at the end)."""

@@ -1,0 +1,399 @@
+"""DAgger (Ross, Gordon and Bagnell, 2011): a policy learns to act as a teacher controller does,
+in the states the policy itself reaches.
+
+    round 0   the teacher drives; every state is labelled with the teacher's action
+    round r   the student drives (the teacher's action is taken instead with probability
+              beta ** r); the teacher labels every state the student reaches
+    after each round the student is fitted on everything collected so far:
+              cross-entropy to the teacher's actions, the critic to the discounted returns seen,
+              the auxiliary heads (PPO-SA) to the rewards of the actions taken
+
+The student is a PPO-family :class:`~deconav.agents.networks.ActorCritic` saved in the PPO model
+format, so it evaluates and renders like any trained policy and can start a PPO run
+(``init_model``). The teacher is any :class:`~deconav.planners.base.Controller` made from the
+env's core, e.g. the map-based predictive controller: the student sees only its observation.
+
+Run directory: ``config.yaml``, ``metrics.csv`` (one row per round), ``checkpoint.pt`` (data,
+networks, optimizer; ``resume=True`` continues after the last finished round), ``model.pt`` (the
+latest student) and ``best.pt`` (the student of the best evaluation).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from deconav.agents import checkpoint as ckpt
+from deconav.agents.advantages import gaussian_nll
+from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.networks import ActorCritic
+from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
+from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+from deconav.envs.nav_env import DecoNavEnv
+from deconav.envs.scenario import load_scenario
+from deconav.errors import DecoNavError
+
+CHECKPOINT_FORMAT = "deconav-imitation-checkpoint/1"
+
+TeacherFactory = Callable[[Any], Any]
+"""``factory(core) -> Controller`` for a single-env :class:`~deconav.envs.core.NavCore`."""
+
+
+@dataclass
+class ImitationConfig:
+    """How DAgger collects and fits. The student's networks and env come from a PPOConfig."""
+
+    rounds: int = 6
+    """Collection rounds (round 0 is the teacher's own driving)."""
+    episodes_per_round: int = 100
+    """Episodes collected per round."""
+    beta: float = 0.5
+    """In round r the teacher's action is taken with probability beta ** r (DAgger's mixing)."""
+    epochs: int = 8
+    """Passes over the aggregated data after each round."""
+    minibatch_size: int = 256
+    """Samples per gradient step."""
+    lr: float = 1e-3
+    """Adam step size of the fit."""
+    seed: int = 0
+    """Seeds the networks, the mixing and the episodes (disjoint from held-out suites)."""
+    workers: int = 1
+    """Processes that drive episodes in parallel (the teacher is the slow part)."""
+    eval_episodes: int = 200
+    """Greedy evaluation of the student after each round, on the PPO config's eval seeds."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def episode_seeds(cfg: ImitationConfig, round_: int) -> list[int]:
+    """Episode seeds of one round: 2e6 and up, clear of held-out suites (0 up) and of the
+    training-time evaluation set (1e6 up)."""
+    lo = 2_000_000 + 100_000 * cfg.seed + cfg.episodes_per_round * round_
+    return list(range(lo, lo + cfg.episodes_per_round))
+
+
+# -- collection (runs in worker processes) -------------------------------------------------------
+
+
+def collect(
+    scenario: str,
+    ppo_cfg: dict[str, Any],
+    teacher: TeacherFactory,
+    student: dict[str, Any] | None,
+    seeds: list[int],
+    beta: float,
+    rng_seed: int,
+) -> dict[str, np.ndarray]:
+    """Drive one episode per seed and label every state with the teacher's action.
+
+    Args:
+        scenario: scenario name or path.
+        ppo_cfg: the student's PPOConfig as a dict (env options, gamma, reward scale).
+        teacher: builds the labelling controller from the env's core.
+        student: ``{"model", "obs_dim", "num_actions"}`` of the student, or None (teacher drives).
+        seeds: one episode each.
+        beta: probability that the teacher's action is the one taken at a step.
+        rng_seed: seeds the mixing draws.
+
+    Returns arrays ``obs``, ``label`` (teacher), ``taken``, ``reward`` (scaled as in PPO),
+    ``ret`` (discounted return from each step to the episode's end) and per episode ``outcome``.
+    """
+    torch.set_num_threads(1)
+    cfg = from_dict(ppo_cfg, "imitation config")
+    env = DecoNavEnv(scenario, **env_options(cfg))
+    ctrl = teacher(env.core)
+    agent = None
+    if student is not None:
+        agent = ActorCritic(student["obs_dim"], student["num_actions"], cfg)
+        agent.load_state_dict(student["model"])
+        agent.eval()
+    rng = np.random.default_rng(rng_seed)
+    obs_l, label_l, taken_l, rew_l, ret_l, outcomes = [], [], [], [], [], []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        ctrl.reset(info)
+        rewards = []
+        while True:
+            label = int(ctrl.act(obs, info))
+            action = label
+            if agent is not None and rng.random() >= beta:
+                with torch.no_grad():
+                    head, _, _ = agent.policy(torch.as_tensor(obs, dtype=torch.float32)[None])
+                action = int(agent.greedy(head)[0])
+            obs_l.append(obs)
+            label_l.append(label)
+            taken_l.append(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(reward * cfg.reward_scale)
+            if terminated or truncated:
+                break
+        ret, g = np.empty(len(rewards)), 0.0
+        for t in range(len(rewards) - 1, -1, -1):  # truncation (rare) is treated as an end
+            g = rewards[t] + cfg.gamma * g
+            ret[t] = g
+        rew_l += rewards
+        ret_l.append(ret)
+        outcomes.append(info["outcome"])
+    return {
+        "obs": np.asarray(obs_l, dtype=np.float32),
+        "label": np.asarray(label_l, dtype=np.int64),
+        "taken": np.asarray(taken_l, dtype=np.int64),
+        "reward": np.asarray(rew_l, dtype=np.float32),
+        "ret": np.concatenate(ret_l).astype(np.float32),
+        "outcome": np.asarray(outcomes, dtype=np.int64),
+    }
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+# -- fitting -------------------------------------------------------------------------------------
+
+
+def fit(
+    agent: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    data: dict[str, torch.Tensor],
+    cfg: PPOConfig,
+    icfg: ImitationConfig,
+    gen: torch.Generator,
+) -> dict[str, float]:
+    """``icfg.epochs`` passes of minibatch steps on the imitation, critic and auxiliary losses."""
+    n = len(data["label"])
+    sums = {"imitation_loss": 0.0, "value_loss": 0.0, "aux_loss": 0.0}
+    steps = 0
+    for _ in range(icfg.epochs):
+        perm = torch.randperm(n, generator=gen)
+        for lo in range(0, n, icfg.minibatch_size):
+            mb = perm[lo : lo + icfg.minibatch_size]
+            obs = data["obs"][mb]
+            head, h, aux = agent.policy(obs)
+            logp, _ = agent.log_prob_entropy(head, data["label"][mb])
+            imitation = -logp.mean()
+            v, v_ca = agent.values(obs)
+            value = (v - data["ret"][mb]).pow(2).mean()
+            if v_ca is not None:  # no redistribution here: the CACritic starts from V's target
+                value = value + (v_ca - data["ret"][mb]).pow(2).mean()
+            aux_loss = torch.zeros(())
+            if cfg.aux:
+                mean, logvar = agent.aux_for_actions(h, aux, data["taken"][mb])
+                aux_loss = gaussian_nll(mean, logvar, data["reward"][mb], cfg.aux_beta)
+            loss = imitation + cfg.vf_coef * value + cfg.aux_coef * aux_loss
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+            for k, x in (
+                ("imitation_loss", imitation),
+                ("value_loss", value),
+                ("aux_loss", aux_loss),
+            ):
+                sums[k] += float(x.detach())
+            steps += 1
+    return {k: s / max(steps, 1) for k, s in sums.items()}
+
+
+# -- the loop ------------------------------------------------------------------------------------
+
+
+@dataclass
+class ImitationResult:
+    out: Path
+    rounds_done: int
+    samples: int
+    best_eval: float
+    wall_time: float
+
+
+def imitate(
+    scenario: str,
+    teacher: TeacherFactory,
+    cfg: PPOConfig,
+    icfg: ImitationConfig,
+    out: str | Path,
+    teacher_name: str = "teacher",
+    resume: bool = False,
+    log: Callable[[str], None] = print,
+) -> ImitationResult:
+    """Run DAgger with ``teacher`` and save the student as a PPO model (see the module docstring).
+
+    Args:
+        scenario: scenario name or YAML path.
+        teacher: ``factory(core) -> Controller``; must be picklable when ``icfg.workers > 1``.
+        cfg: the student's networks, observation (beams, tracks, frames) and reward scale.
+        icfg: rounds, episodes, mixing and fit.
+        out: run directory.
+        teacher_name: recorded in ``config.yaml``.
+        resume: continue after the last round saved in ``out/checkpoint.pt`` (its configs win).
+        log: where one line per round goes.
+    """
+    torch.set_num_threads(1)
+    out = Path(out)
+    label = scenario_label(scenario)
+    state = None
+    if resume:
+        state = ckpt.load(out / "checkpoint.pt", CHECKPOINT_FORMAT)
+        if state["scenario"] != label:
+            raise DecoNavError(
+                f"{out / 'checkpoint.pt'}: scenario: the run is on {state['scenario']!r}"
+            )
+        cfg = from_dict(state["config"], out / "checkpoint.pt")
+        icfg = ImitationConfig(**state["imitation"])
+    sc = load_scenario(scenario)
+    out.mkdir(parents=True, exist_ok=True)
+    record = {
+        "scenario": label,
+        "teacher": teacher_name,
+        "imitation": icfg.to_dict(),
+        **cfg.to_dict(),
+    }
+    (out / "config.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
+
+    probe = DecoNavEnv(sc, **env_options(cfg))
+    obs_dim = int(probe.observation_space.shape[0])
+    num_actions = int(probe.action_space.n)
+    torch.manual_seed(icfg.seed)
+    agent = ActorCritic(obs_dim, num_actions, cfg)
+    optimizer = torch.optim.Adam(agent.parameters(), lr=icfg.lr)
+    gen = torch.Generator().manual_seed(icfg.seed)
+    parts: list[dict[str, np.ndarray]] = []
+    first_round, best_eval, wall_offset = 0, -1.0, 0.0
+    if state is not None:
+        agent.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        gen.set_state(state["generator"])
+        parts = [ckpt.tensors_to_arrays(state["data"])]
+        first_round, best_eval = int(state["round"]) + 1, float(state["best_eval"])
+        wall_offset = float(state["wall_time"])
+    eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
+    start = time.perf_counter()
+    pool = (
+        ProcessPoolExecutor(icfg.workers, mp_context=get_context("spawn"))
+        if icfg.workers > 1
+        else None
+    )
+    metrics = out / "metrics.csv"
+    try:
+        for r in range(first_round, icfg.rounds):
+            beta = icfg.beta**r
+            student = None
+            if r > 0:
+                student = {
+                    "model": agent.state_dict(),
+                    "obs_dim": obs_dim,
+                    "num_actions": num_actions,
+                }
+            seeds = episode_seeds(icfg, r)
+            chunks = [c.tolist() for c in np.array_split(seeds, max(1, icfg.workers * 4)) if len(c)]
+            args = [
+                (
+                    str(scenario),
+                    cfg.to_dict(),
+                    teacher,
+                    student,
+                    c,
+                    beta,
+                    icfg.seed * 1000 + r * 100 + i,
+                )
+                for i, c in enumerate(chunks)
+            ]
+            t0 = time.perf_counter()
+            if pool is None:
+                new = [collect(*a) for a in args]
+            else:
+                new = list(pool.map(collect, *zip(*args, strict=True)))
+            new_data = _concat(new)
+            collect_s = time.perf_counter() - t0
+            with torch.no_grad():  # how often the student already agreed, before this fit
+                head, _, _ = agent.policy(torch.from_numpy(new_data["obs"]))
+                agreement = float((agent.greedy(head).numpy() == new_data["label"]).mean())
+            parts.append(new_data)
+            data = _concat(parts)
+            parts = [data]
+            tensors = {k: torch.from_numpy(v) for k, v in data.items() if k != "outcome"}
+            t1 = time.perf_counter()
+            losses = fit(agent, optimizer, tensors, cfg, icfg, gen)
+            fit_s = time.perf_counter() - t1
+            ev = evaluate(agent, sc, cfg, eval_seeds)
+            if ev.rate(SUCCESS) > best_eval:
+                best_eval = ev.rate(SUCCESS)
+                save_model(
+                    agent, cfg, label, obs_dim, num_actions, out / "best.pt",
+                    {"imitation_round": r, "eval_success": best_eval, "teacher": teacher_name},
+                )  # fmt: skip
+            save_model(agent, cfg, label, obs_dim, num_actions, out / "model.pt",
+                       {"imitation_round": r, "teacher": teacher_name})  # fmt: skip
+            wall = wall_offset + time.perf_counter() - start
+            row = {
+                "round": r,
+                "beta": beta,
+                "episodes": len(seeds),
+                "samples": len(data["label"]),
+                "driven_success": float((new_data["outcome"] == SUCCESS).mean()),
+                "agreement_before_fit": agreement,
+                **losses,
+                "eval_success": ev.rate(SUCCESS),
+                "eval_collision": ev.rate(COLLISION),
+                "eval_timeout": ev.rate(TIMEOUT),
+                "collect_seconds": collect_s,
+                "fit_seconds": fit_s,
+                "wall_time": wall,
+            }
+            _append_row(metrics, row, fresh=(r == 0))
+            ckpt.save_atomic(
+                {
+                    "format": CHECKPOINT_FORMAT,
+                    "scenario": label,
+                    "config": cfg.to_dict(),
+                    "imitation": icfg.to_dict(),
+                    "round": r,
+                    "model": agent.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "generator": gen.get_state(),
+                    "data": ckpt.arrays_to_tensors(data),
+                    "best_eval": best_eval,
+                    "wall_time": wall,
+                },
+                out / "checkpoint.pt",
+            )
+            log(
+                f"round {r}: {len(data['label']):,} samples, driven success "
+                f"{row['driven_success']:.0%}, agreement {agreement:.0%}, eval success "
+                f"{row['eval_success']:.0%} collision {row['eval_collision']:.0%} "
+                f"({collect_s:.0f} s collect, {fit_s:.0f} s fit)"
+            )
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
+    n = sum(len(p["label"]) for p in parts)
+    return ImitationResult(
+        out, icfg.rounds, n, best_eval, wall_offset + time.perf_counter() - start
+    )
+
+
+def _append_row(path: Path, row: dict[str, Any], fresh: bool) -> None:
+    new_file = fresh or not path.exists()
+    with path.open("w" if new_file else "a", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(row))
+        if new_file:
+            w.writeheader()
+        w.writerow(
+            {
+                k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v)
+                for k, v in row.items()
+            }
+        )
