@@ -30,9 +30,11 @@ def test_teacher_driven_collection_labels_what_it_takes_and_discounts_returns():
     seeds = [2_000_000, 2_000_001, 2_000_002]
     data = collect("env1-static", cfg.to_dict(), GoalSeeker, None, seeds, beta=1.0, rng_seed=0)
     assert len(data["outcome"]) == len(seeds)
-    n = len(data["label"])
+    n = len(data["taken"])
     assert data["obs"].shape == (n, DecoNavEnv("env1-static").observation_space.shape[0])
-    np.testing.assert_array_equal(data["label"], data["taken"])  # the teacher drove
+    label = data["cost"].argmin(-1)
+    assert ((data["cost"] == 0) | (data["cost"] == 1)).all()  # one-hot: the goal seeker names one
+    np.testing.assert_array_equal(label, data["taken"])  # the teacher drove
     # Replay the first episode: same actions, same scaled rewards, returns discounted to its end.
     env = DecoNavEnv("env1-static")
     obs, _ = env.reset(seed=seeds[0])
@@ -63,7 +65,8 @@ def test_student_driving_labels_states_the_student_reaches():
         head, _, _ = agent.policy(torch.from_numpy(data["obs"]))
     np.testing.assert_array_equal(data["taken"], agent.greedy(head).numpy())
     seeker = GoalSeeker(env.core)
-    assert all(seeker.act(o, {}) == lab for o, lab in zip(data["obs"], data["label"], strict=True))
+    labels = data["cost"].argmin(-1)
+    assert all(seeker.act(o, {}) == lab for o, lab in zip(data["obs"], labels, strict=True))
 
 
 def test_episode_seeds_are_disjoint_from_held_out_and_training_eval_sets():
@@ -98,7 +101,7 @@ def test_dagger_student_learns_the_goal_seeker_and_resumes(tmp_path):
     seeds = list(range(3_000_000, 3_000_005))
     fresh = collect("env1-static", cfg.to_dict(), GoalSeeker, None, seeds, 1.0, 0)
     policy = PolicyController(out / "model.pt")
-    agreement = (policy.act_batch(fresh["obs"]) == fresh["label"]).mean()
+    agreement = (policy.act_batch(fresh["obs"]) == fresh["cost"].argmin(-1)).mean()
     assert agreement >= 0.7
     assert float(rows[1]["eval_success"]) >= 0.15
 

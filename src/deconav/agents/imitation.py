@@ -1,12 +1,18 @@
 """DAgger (Ross, Gordon and Bagnell, 2011): a policy learns to act as a teacher controller does,
 in the states the policy itself reaches.
 
-    round 0   the teacher drives; every state is labelled with the teacher's action
+    round 0   the teacher drives; every state is labelled by the teacher
     round r   the student drives (the teacher's action is taken instead with probability
               beta ** r); the teacher labels every state the student reaches
     after each round the student is fitted on everything collected so far:
-              cross-entropy to the teacher's actions, the critic to the discounted returns seen,
-              the auxiliary heads (PPO-SA) to the rewards of the actions taken
+              cross-entropy to the teacher's target distribution, the critic to the discounted
+              returns seen, the auxiliary heads (PPO-SA) to the rewards of the actions taken
+
+A label is a cost per action. A teacher with ``action_costs(obs, info)`` (the predictive
+controller: how near the goal the best sequence starting with each action gets) ranks all of
+them, and the target is ``softmax(-(cost - min cost) / temperature)``: among the near-ties that
+a search produces, its single choice would be a noisy label. Any other controller names one
+action (cost 0, the others 1 m: a one-hot target).
 
 The student is a PPO-family :class:`~deconav.agents.networks.ActorCritic` saved in the PPO model
 format, so it evaluates and renders like any trained policy and can start a PPO run
@@ -38,7 +44,7 @@ import yaml
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gaussian_nll
 from deconav.agents.config import PPOConfig, from_dict
-from deconav.agents.networks import ActorCritic
+from deconav.agents.networks import ActorCritic, log_softmax
 from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
@@ -67,6 +73,8 @@ class ImitationConfig:
     """Samples per gradient step."""
     lr: float = 1e-3
     """Adam step size of the fit."""
+    temperature: float = 0.02
+    """Metres of cost per unit of logit in the target distribution (about half a step's travel)."""
     seed: int = 0
     """Seeds the networks, the mixing and the episodes (disjoint from held-out suites)."""
     workers: int = 1
@@ -97,7 +105,7 @@ def collect(
     beta: float,
     rng_seed: int,
 ) -> dict[str, np.ndarray]:
-    """Drive one episode per seed and label every state with the teacher's action.
+    """Drive one episode per seed and label every state with the teacher's action costs.
 
     Args:
         scenario: scenario name or path.
@@ -108,7 +116,7 @@ def collect(
         beta: probability that the teacher's action is the one taken at a step.
         rng_seed: seeds the mixing draws.
 
-    Returns arrays ``obs``, ``label`` (teacher), ``taken``, ``reward`` (scaled as in PPO),
+    Returns arrays ``obs``, ``cost`` (the teacher's, per action), ``taken``, ``reward`` (scaled as in PPO),
     ``ret`` (discounted return from each step to the episode's end) and per episode ``outcome``.
     """
     torch.set_num_threads(1)
@@ -121,20 +129,26 @@ def collect(
         agent.load_state_dict(student["model"])
         agent.eval()
     rng = np.random.default_rng(rng_seed)
-    obs_l, label_l, taken_l, rew_l, ret_l, outcomes = [], [], [], [], [], []
+    ranks = hasattr(ctrl, "action_costs")
+    n_act = int(env.action_space.n)
+    obs_l, cost_l, taken_l, rew_l, ret_l, outcomes = [], [], [], [], [], []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         ctrl.reset(info)
         rewards = []
         while True:
-            label = int(ctrl.act(obs, info))
-            action = label
+            if ranks:  # the teacher ranks every action
+                cost = np.asarray(ctrl.action_costs(obs, info), dtype=np.float64)
+            else:  # it names one: cost 0 for it, 1 m for the others
+                cost = np.ones(n_act)
+                cost[int(ctrl.act(obs, info))] = 0.0
+            action = int(np.argmin(cost))
             if agent is not None and rng.random() >= beta:
                 with torch.no_grad():
                     head, _, _ = agent.policy(torch.as_tensor(obs, dtype=torch.float32)[None])
                 action = int(agent.greedy(head)[0])
             obs_l.append(obs)
-            label_l.append(label)
+            cost_l.append(cost)
             taken_l.append(action)
             obs, reward, terminated, truncated, info = env.step(action)
             rewards.append(reward * cfg.reward_scale)
@@ -149,7 +163,7 @@ def collect(
         outcomes.append(info["outcome"])
     return {
         "obs": np.asarray(obs_l, dtype=np.float32),
-        "label": np.asarray(label_l, dtype=np.int64),
+        "cost": np.asarray(cost_l, dtype=np.float32),
         "taken": np.asarray(taken_l, dtype=np.int64),
         "reward": np.asarray(rew_l, dtype=np.float32),
         "ret": np.concatenate(ret_l).astype(np.float32),
@@ -173,7 +187,9 @@ def fit(
     gen: torch.Generator,
 ) -> dict[str, float]:
     """``icfg.epochs`` passes of minibatch steps on the imitation, critic and auxiliary losses."""
-    n = len(data["label"])
+    n = len(data["taken"])
+    gap = data["cost"] - data["cost"].min(-1, keepdim=True).values
+    target = torch.softmax(-gap / icfg.temperature, dim=-1)
     sums = {"imitation_loss": 0.0, "value_loss": 0.0, "aux_loss": 0.0}
     steps = 0
     for _ in range(icfg.epochs):
@@ -182,8 +198,7 @@ def fit(
             mb = perm[lo : lo + icfg.minibatch_size]
             obs = data["obs"][mb]
             head, h, aux = agent.policy(obs)
-            logp, _ = agent.log_prob_entropy(head, data["label"][mb])
-            imitation = -logp.mean()
+            imitation = -(target[mb] * log_softmax(head)).sum(-1).mean()
             v, v_ca = agent.values(obs)
             value = (v - data["ret"][mb]).pow(2).mean()
             if v_ca is not None:  # no redistribution here: the CACritic starts from V's target
@@ -205,6 +220,17 @@ def fit(
                 sums[k] += float(x.detach())
             steps += 1
     return {k: s / max(steps, 1) for k, s in sums.items()}
+
+
+def near_best(agent: ActorCritic, data: dict[str, np.ndarray], temperature: float) -> float:
+    """Share of states where the student's greedy action costs at most ``temperature`` more than
+    the teacher's best (for a one-hot teacher: the student picks the teacher's action)."""
+    with torch.no_grad():
+        head, _, _ = agent.policy(torch.from_numpy(data["obs"]))
+        choice = agent.greedy(head).numpy()
+    cost = data["cost"]
+    regret = cost[np.arange(len(choice)), choice] - cost.min(-1)
+    return float((regret <= temperature).mean())
 
 
 # -- the loop ------------------------------------------------------------------------------------
@@ -318,9 +344,7 @@ def imitate(
                 new = list(pool.map(collect, *zip(*args, strict=True)))
             new_data = _concat(new)
             collect_s = time.perf_counter() - t0
-            with torch.no_grad():  # how often the student already agreed, before this fit
-                head, _, _ = agent.policy(torch.from_numpy(new_data["obs"]))
-                agreement = float((agent.greedy(head).numpy() == new_data["label"]).mean())
+            agreement = near_best(agent, new_data, icfg.temperature)  # before this round's fit
             parts.append(new_data)
             data = _concat(parts)
             parts = [data]
@@ -342,9 +366,9 @@ def imitate(
                 "round": r,
                 "beta": beta,
                 "episodes": len(seeds),
-                "samples": len(data["label"]),
+                "samples": len(data["taken"]),
                 "driven_success": float((new_data["outcome"] == SUCCESS).mean()),
-                "agreement_before_fit": agreement,
+                "near_best_before_fit": agreement,
                 **losses,
                 "eval_success": ev.rate(SUCCESS),
                 "eval_collision": ev.rate(COLLISION),
@@ -371,15 +395,15 @@ def imitate(
                 out / "checkpoint.pt",
             )
             log(
-                f"round {r}: {len(data['label']):,} samples, driven success "
-                f"{row['driven_success']:.0%}, agreement {agreement:.0%}, eval success "
+                f"round {r}: {len(data['taken']):,} samples, driven success "
+                f"{row['driven_success']:.0%}, near the teacher's best {agreement:.0%}, eval success "
                 f"{row['eval_success']:.0%} collision {row['eval_collision']:.0%} "
                 f"({collect_s:.0f} s collect, {fit_s:.0f} s fit)"
             )
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    n = sum(len(p["label"]) for p in parts)
+    n = sum(len(p["taken"]) for p in parts)
     return ImitationResult(
         out, icfg.rounds, n, best_eval, wall_offset + time.perf_counter() - start
     )

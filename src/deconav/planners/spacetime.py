@@ -130,6 +130,83 @@ def search(
     return SearchResult(trace(0, None), False, steps)  # kept poses are sorted: 0 is nearest
 
 
+DIED = 100.0
+"""Cost (m) of a first action after which every sequence collides within the horizon; dying
+later costs less: ``DIED + steps left``."""
+
+
+def first_action_costs(
+    start: tuple[float, float, float],
+    goal: tuple[float, float],
+    actions: np.ndarray,
+    core: NavCore,
+    steps: int,
+    discs: Callable[[int], tuple[np.ndarray, np.ndarray]],
+    goal_distance: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    beam_per_action: int,
+) -> np.ndarray:
+    """The cost of each first action: how near the goal the best sequence starting with it gets.
+
+    The same search as :func:`search`, with the beam kept per first action (so that every first
+    action keeps ``beam_per_action`` descendants and gets a cost) and run to the horizon. Cost of a
+    first action: the drivable distance to the goal after ``steps`` steps of its best
+    collision-free sequence; if one reaches the goal at step ``t``, ``-(steps - t) * v_max * dt``
+    (earlier is better, in the same metres); if all collide, :data:`DIED` plus the steps left
+    after the last survivor. A teacher's label for imitation: its ranking of the actions, not
+    just its choice.
+    """
+    sim, world = core.sim, core.world
+    radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
+    ox, oy = sim.origin
+    inv_res = 1.0 / sim.res
+    gx, gy = goal
+    n_act = len(actions)
+    step_len = float(np.abs(actions[:, 0]).max()) * dt
+    cost = np.full(n_act, np.inf)
+    xs, ys, ths = (np.array([c], dtype=np.float64) for c in start)
+    first = np.array([-1])
+    for t in range(steps):
+        parent = np.repeat(np.arange(len(xs)), n_act)
+        act = np.tile(np.arange(n_act), len(xs))
+        x, y, th = advance(
+            xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
+        )
+        fa = act if t == 0 else first[parent]
+        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y)
+        centres, radii = discs(t)
+        for (cx, cy), r in zip(centres, radii, strict=True):
+            clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
+        ok = clear >= radius
+        dead = np.setdiff1d(np.unique(fa), np.unique(fa[ok]))  # last survivors died now
+        cost[dead] = np.minimum(cost[dead], DIED + (steps - t))
+        reached = ok & (np.hypot(x - gx, y - gy) < tol)
+        if reached.any():
+            for a in np.unique(fa[reached]):
+                cost[a] = min(cost[a], -(steps - t) * step_len)
+            ok &= ~reached  # done: those sequences need no successors
+        if not ok.any():
+            break
+        x, y, th, fa = x[ok], y[ok], th[ok], fa[ok]
+        key = (
+            np.floor(x / CELL).astype(np.int64) * 100_003
+            + np.floor(y / CELL).astype(np.int64) * 101
+            + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
+        )
+        key = key * 16 + fa  # merge only within a first action
+        _, keep = np.unique(key, return_index=True)
+        h = goal_distance(x[keep], y[keep])
+        order = np.lexsort((h, fa[keep]))  # by first action, nearest the goal first
+        group = fa[keep][order]
+        rank = np.arange(len(order)) - np.searchsorted(group, group, side="left")
+        sel = keep[order[rank < beam_per_action]]
+        xs, ys, ths, first = x[sel], y[sel], th[sel], fa[sel]
+        if t == steps - 1:
+            hs = goal_distance(xs, ys)
+            for a in np.unique(first):
+                cost[a] = min(cost[a], float(hs[first == a].min()))
+    return np.where(np.isfinite(cost), cost, DIED + steps)
+
+
 class PredictiveController:
     """Model-predictive control around tracked moving obstacles, on the policy's actions.
 
@@ -166,11 +243,10 @@ class PredictiveController:
         seen = self.core.tracked_discs(slice(0, 1))[1][0]
         return sim.disc_pos[0, seen], sim.disc_vel[0, seen], sim.disc_radius[seen]
 
-    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
-        core = self.core
+    def _prediction(self):
+        """``discs(t)`` of the constant-velocity prediction, and the goal-distance lookup."""
         pos, vel, radii = self._tracks()
-        dt = core.world.episode.dt
-        growth = self.growth
+        dt, growth = self.core.world.episode.dt, self.growth
 
         def discs(t: int):
             return pos + vel * (dt * (t + 1)), radii + growth * (t + 1)
@@ -178,6 +254,21 @@ class PredictiveController:
         def goal_distance(x, y):
             return self._geodesic.lookup(self._field, x, y)
 
+        return discs, goal_distance
+
+    def action_costs(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        """The cost (m) of every action, by :func:`first_action_costs` on the same prediction,
+        the beam shared among the first actions: the teacher's ranking for imitation."""
+        core = self.core
+        discs, goal_distance = self._prediction()
+        return first_action_costs(
+            tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
+            self.horizon, discs, goal_distance, max(1, self.beam // len(core.action_table)),
+        )  # fmt: skip
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
+        core = self.core
+        discs, goal_distance = self._prediction()
         res = search(
             tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
             self.horizon, discs, goal_distance, self.beam,
