@@ -82,3 +82,54 @@ def test_predictive_controller_dodges_a_disc_that_straight_driving_hits():
     ctrl = PredictiveController(core)
     ctrl.reset({})
     assert _drive(core, lambda: ctrl.act(core.obs[0], {})) == SUCCESS
+
+
+def test_first_action_costs_in_the_open_are_the_distance_left_after_driving_straight():
+    """No discs, goal 3 m straight ahead, 15 steps: the best sequence is full speed straight
+    ahead all the way, so its first action costs exactly 3 - 15 * 0.22 * 0.2 m (Euclidean goal
+    distance, so the answer is analytic) and every turning or slower start costs more."""
+    from deconav.planners.spacetime import first_action_costs
+
+    core = _head_on_scene()
+    table = core.action_table
+    full_ahead = 2 * 5 + 2
+    cost = first_action_costs(
+        (-1.5, 0.0, 0.0), (1.5, 0.0), table, core, 15,
+        lambda t: (np.zeros((0, 2)), np.zeros(0)),
+        lambda x, y: np.hypot(x - 1.5, y), beam_per_action=50,
+    )  # fmt: skip
+    assert cost.shape == (len(table),)
+    assert np.argmin(cost) == full_ahead
+    assert cost[full_ahead] == pytest.approx(3.0 - 15 * 0.22 * 0.2, abs=1e-9)
+    slower = [a for a in range(len(table)) if table[a, 0] < table[full_ahead, 0]]
+    assert (cost[slower] > cost[full_ahead] + 0.01).all()
+
+
+def test_first_action_costs_rank_a_collision_course_last_and_drive_past_the_disc():
+    from deconav.envs.core import SUCCESS
+    from deconav.planners.spacetime import DIED, PredictiveController
+
+    core = _head_on_scene()
+    ctrl = PredictiveController(core)
+    ctrl.reset({})
+    # A disc 2.5 m ahead closing at 0.3 + 0.22 m/s: the search sees it 3 s ahead, every action
+    # still has a way out now, so nothing costs DIED yet; driving the cheapest action each step
+    # (what DAgger's teacher does) gets past it to the goal.
+    assert (ctrl.action_costs(core.obs[0], {}) < DIED).all()
+    assert _drive(core, lambda: int(np.argmin(ctrl.action_costs(core.obs[0], {})))) == SUCCESS
+
+
+def test_first_action_costs_mark_actions_whose_every_sequence_collides():
+    from deconav.planners.spacetime import DIED, first_action_costs
+
+    core = _head_on_scene()
+    # A disc that sits 0.3 m straight ahead and stays there: full speed ahead hits it at once
+    # (0.044 m on, clearance 0.3 - 0.044 - r < 0.2), turning away on the spot does not.
+    disc = (np.array([[-1.2, 0.0]]), np.array([0.06]))
+    cost = first_action_costs(
+        (-1.5, 0.0, 0.0), (1.5, 0.0), core.action_table, core, 15, lambda t: disc,
+        lambda x, y: np.hypot(x - 1.5, y), beam_per_action=50,
+    )  # fmt: skip
+    full_ahead = 2 * 5 + 2
+    assert cost[full_ahead] >= DIED
+    assert cost.min() < DIED

@@ -73,8 +73,9 @@ class ImitationConfig:
     """Samples per gradient step."""
     lr: float = 1e-3
     """Adam step size of the fit."""
-    temperature: float = 0.02
-    """Metres of cost per unit of logit in the target distribution (about half a step's travel)."""
+    temperature: float = 0.005
+    """Metres of cost per unit of logit in the target distribution: a half-speed step (0.022 m
+    behind) gets about 1 % of the weight of the best, turning choices within millimetres share."""
     seed: int = 0
     """Seeds the networks, the mixing and the episodes (disjoint from held-out suites)."""
     workers: int = 1

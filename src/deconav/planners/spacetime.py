@@ -193,15 +193,18 @@ def first_action_costs(
             + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
         )
         key = key * 16 + fa  # merge only within a first action
-        _, keep = np.unique(key, return_index=True)
-        h = goal_distance(x[keep], y[keep])
+        h_all = goal_distance(x, y)
+        by_h = np.argsort(h_all, kind="stable")
+        _, first_in = np.unique(key[by_h], return_index=True)
+        keep = by_h[first_in]  # of poses merged into one cell, the one nearest the goal
+        h = h_all[keep]
         order = np.lexsort((h, fa[keep]))  # by first action, nearest the goal first
         group = fa[keep][order]
         rank = np.arange(len(order)) - np.searchsorted(group, group, side="left")
         sel = keep[order[rank < beam_per_action]]
         xs, ys, ths, first = x[sel], y[sel], th[sel], fa[sel]
         if t == steps - 1:
-            hs = goal_distance(xs, ys)
+            hs = h_all[sel]
             for a in np.unique(first):
                 cost[a] = min(cost[a], float(hs[first == a].min()))
     return np.where(np.isfinite(cost), cost, DIED + steps)
