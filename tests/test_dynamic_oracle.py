@@ -133,3 +133,38 @@ def test_first_action_costs_mark_actions_whose_every_sequence_collides():
     full_ahead = 2 * 5 + 2
     assert cost[full_ahead] >= DIED
     assert cost.min() < DIED
+
+
+def _drive_predictive(margin: float, steps: int):
+    """Actions, closest approach to the oncoming disc (surface) and outcome of ``steps`` steps."""
+    from deconav.planners.spacetime import PredictiveController
+
+    core = _head_on_scene()
+    ctrl = PredictiveController(core, margin=margin)
+    ctrl.reset({})
+    actions, closest, outcome = [], np.inf, 0
+    for _ in range(steps):
+        actions.append(ctrl.act(core.obs[0], {}))
+        outcome = int(core.step(np.array([actions[-1]]))["outcome"][0])
+        gap = np.hypot(*(core.sim.pose[0, :2] - core.sim.disc_pos[0, 0]))
+        closest = min(closest, gap - core.sim.disc_radius[0])
+        if outcome:
+            break
+    return actions, closest, outcome
+
+
+def test_predictive_margin_gives_the_disc_a_wider_berth():
+    """The first pass of the oncoming disc (45 steps): measured 0.23 m surface to centre without
+    a margin, 0.36 m with 0.1 m."""
+    _, tight, out_tight = _drive_predictive(0.0, 45)
+    _, wide, out_wide = _drive_predictive(0.1, 45)
+    assert out_tight == 0 and out_wide == 0  # both still driving, neither hit
+    assert wide >= tight + 0.05
+
+
+def test_predictive_margin_is_dropped_when_nothing_survives_with_it():
+    """With a 5 m margin no sequence survives the horizon, so every step falls back to the
+    plain prediction: the same actions as no margin at all."""
+    plain, _, _ = _drive_predictive(0.0, 30)
+    huge, _, _ = _drive_predictive(5.0, 30)
+    assert huge == plain

@@ -122,3 +122,23 @@ def test_sigterm_stops_the_runner_like_ctrl_c():
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+def test_report_costs_a_resumed_run_by_its_jobs_and_shows_relative_commands(tmp_path, monkeypatch):
+    """A run resumed over several invocations: the last invocation ran one short job, but the
+    run's cost is what all its jobs took (their job.json), shared among the workers."""
+    from deconav.evaluation.paper_report import _shown, _timing
+
+    for k, seconds in enumerate((3600.0, 1800.0, 1800.0)):
+        d = tmp_path / "runs" / f"job{k}"
+        d.mkdir(parents=True)
+        (d / DONE_MARK).write_text(json.dumps({"wall_time_s": seconds}))
+    (tmp_path / "wall_clock.json").write_text(
+        json.dumps({"sessions": [{"profile": "full", "wall_time_s": 5.0, "workers": 2}]})
+    )
+    text = _timing(tmp_path)
+    assert "the 3 jobs ran for 2.0 h together" in text
+    assert "2 at a time: about 1.0 h of wall clock" in text
+    monkeypatch.chdir(tmp_path)
+    assert _shown(tmp_path / "runs" / "job0") == str(Path("runs") / "job0")
+    assert _shown(Path("/elsewhere/run")) == "/elsewhere/run"

@@ -99,7 +99,7 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
         cfg = train_config(args.algo, args.config, parse_overrides(args.set))
         icfg = ImitationConfig(
             rounds=args.rounds, episodes_per_round=args.episodes, seed=args.seed,
-            workers=args.workers,
+            workers=args.workers, epochs=args.epochs,
         )  # fmt: skip
         out = args.out or f"runs/{_stem(args.scenario)}-imitate-{args.teacher}-s{args.seed}"
     result = imitate(args.scenario, teacher, cfg, icfg, out, name, resume=bool(args.resume))
@@ -236,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--rounds", type=int, default=6, help="DAgger rounds (default 6)")
     im.add_argument("--episodes", type=int, default=100, help="episodes per round (default 100)")
     im.add_argument("--workers", type=int, default=2, help="collection processes (default 2)")
+    im.add_argument("--epochs", type=int, default=8, help="fit passes per round (default 8)")
     im.add_argument("--seed", type=int, default=0, help="seed (default 0)")
     im.add_argument("--out", help="run directory (default runs/SCENARIO-imitate-TEACHER-sSEED)")
     im.add_argument("--resume", metavar="DIR", help="continue the run in DIR after its last round")

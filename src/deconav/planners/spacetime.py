@@ -225,14 +225,24 @@ class PredictiveController:
         horizon: steps predicted and searched (15 = 3 s at the scenarios' 0.2 s period).
         beam: most poses kept per search step.
         growth: metres added to each predicted disc's radius per step ahead.
+        margin: metres added to every predicted disc's radius (a wider berth: a teacher for
+            imitation whose plans survive the student's small errors); dropped for a step in
+            which no sequence survives the horizon with it.
     """
 
-    def __init__(self, core: NavCore, horizon: int = 15, beam: int = 1500, growth: float = 0.01):
+    def __init__(
+        self,
+        core: NavCore,
+        horizon: int = 15,
+        beam: int = 1500,
+        growth: float = 0.01,
+        margin: float = 0.0,
+    ):
         if core.action_table is None:
             raise ValueError("the predictive controller drives the discrete action set")
         self.core = core
         self.name = "predictive"
-        self.horizon, self.beam, self.growth = horizon, beam, growth
+        self.horizon, self.beam, self.growth, self.margin = horizon, beam, growth, margin
         world = core.world
         self._geodesic = GeodesicField(world.grid, world.robot.collision_radius)
         self._field = None
@@ -246,10 +256,11 @@ class PredictiveController:
         seen = self.core.tracked_discs(slice(0, 1))[1][0]
         return sim.disc_pos[0, seen], sim.disc_vel[0, seen], sim.disc_radius[seen]
 
-    def _prediction(self):
+    def _prediction(self, margin: float):
         """``discs(t)`` of the constant-velocity prediction, and the goal-distance lookup."""
         pos, vel, radii = self._tracks()
         dt, growth = self.core.world.episode.dt, self.growth
+        radii = radii + margin
 
         def discs(t: int):
             return pos + vel * (dt * (t + 1)), radii + growth * (t + 1)
@@ -263,19 +274,26 @@ class PredictiveController:
         """The cost (m) of every action, by :func:`first_action_costs` on the same prediction,
         the beam shared among the first actions: the teacher's ranking for imitation."""
         core = self.core
-        discs, goal_distance = self._prediction()
-        return first_action_costs(
-            tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
-            self.horizon, discs, goal_distance, max(1, self.beam // len(core.action_table)),
-        )  # fmt: skip
+        for margin in dict.fromkeys((self.margin, 0.0)):  # the berth only where it is affordable
+            discs, goal_distance = self._prediction(margin)
+            cost = first_action_costs(
+                tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
+                self.horizon, discs, goal_distance, max(1, self.beam // len(core.action_table)),
+            )  # fmt: skip
+            if cost.min() < DIED:
+                break
+        return cost
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> int:
         core = self.core
-        discs, goal_distance = self._prediction()
-        res = search(
-            tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
-            self.horizon, discs, goal_distance, self.beam,
-        )  # fmt: skip
+        for margin in dict.fromkeys((self.margin, 0.0)):  # the berth only where it is affordable
+            discs, goal_distance = self._prediction(margin)
+            res = search(
+                tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
+                self.horizon, discs, goal_distance, self.beam,
+            )  # fmt: skip
+            if res.reached or res.survived == self.horizon:
+                break
         if not res.actions:  # boxed in this very step: stand still
             return int(np.flatnonzero((core.action_table == 0).all(axis=1))[0])
         return res.actions[0]
