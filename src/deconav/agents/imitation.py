@@ -5,8 +5,9 @@ in the states the policy itself reaches.
     round r   the student drives (the teacher's action is taken instead with probability
               beta ** r); the teacher labels every state the student reaches
     after each round the student is fitted on everything collected so far:
-              cross-entropy to the teacher's target distribution, the critic to the discounted
-              returns seen, the auxiliary heads (PPO-SA) to the rewards of the actions taken
+              cross-entropy to the teacher's target distribution plus the expected regret of
+              the student's choice, the critic to the discounted returns seen, the auxiliary
+              heads (PPO-SA) to the rewards of the actions taken
 
 A label is a cost per action. A teacher with ``action_costs(obs, info)`` (the predictive
 controller: how near the goal the best sequence starting with each action gets) ranks all of
@@ -73,6 +74,11 @@ class ImitationConfig:
     """Samples per gradient step."""
     lr: float = 1e-3
     """Adam step size of the fit."""
+    regret_coef: float = 10.0
+    """Weight of the expected regret ``sum_a pi(a) min(cost_a - min cost, regret_clip)``: where an
+    action is fatal the cross-entropy alone weighs that state no more than any other."""
+    regret_clip: float = 1.0
+    """Metres at which an action's regret is capped (a fatal action costs 100 m)."""
     temperature: float = 0.005
     """Metres of cost per unit of logit in the target distribution: a half-speed step (0.022 m
     behind) gets about 1 % of the weight of the best, turning choices within millimetres share."""
@@ -191,6 +197,7 @@ def fit(
     n = len(data["taken"])
     gap = data["cost"] - data["cost"].min(-1, keepdim=True).values
     target = torch.softmax(-gap / icfg.temperature, dim=-1)
+    regret = gap.clamp(max=icfg.regret_clip)
     sums = {"imitation_loss": 0.0, "value_loss": 0.0, "aux_loss": 0.0}
     steps = 0
     for _ in range(icfg.epochs):
@@ -199,7 +206,9 @@ def fit(
             mb = perm[lo : lo + icfg.minibatch_size]
             obs = data["obs"][mb]
             head, h, aux = agent.policy(obs)
-            imitation = -(target[mb] * log_softmax(head)).sum(-1).mean()
+            logp = log_softmax(head)
+            imitation = -(target[mb] * logp).sum(-1).mean()
+            imitation = imitation + icfg.regret_coef * (logp.exp() * regret[mb]).sum(-1).mean()
             v, v_ca = agent.values(obs)
             value = (v - data["ret"][mb]).pow(2).mean()
             if v_ca is not None:  # no redistribution here: the CACritic starts from V's target

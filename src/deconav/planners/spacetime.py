@@ -63,6 +63,7 @@ def search(
     discs: Callable[[int], tuple[np.ndarray, np.ndarray]],
     goal_distance: Callable[[np.ndarray, np.ndarray], np.ndarray],
     beam: int,
+    static_margin: float = 0.0,
 ) -> SearchResult:
     """Breadth-first search over ``steps`` steps of ``actions`` (an ``(A, 2)`` table of (v, w)).
 
@@ -76,6 +77,7 @@ def search(
             after step ``t`` (0-based).
         goal_distance: drivable distance to the goal at arrays of points (ranks poses).
         beam: most poses kept per step.
+        static_margin: metres of clearance from the map kept beyond the collision distance.
     """
     sim, world = core.sim, core.world
     radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
@@ -100,7 +102,7 @@ def search(
         x, y, th = advance(
             xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
         )
-        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y)
+        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y) - static_margin
         centres, radii = discs(t)
         for (cx, cy), r in zip(centres, radii, strict=True):
             clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
@@ -144,6 +146,7 @@ def first_action_costs(
     discs: Callable[[int], tuple[np.ndarray, np.ndarray]],
     goal_distance: Callable[[np.ndarray, np.ndarray], np.ndarray],
     beam_per_action: int,
+    static_margin: float = 0.0,
 ) -> np.ndarray:
     """The cost of each first action: how near the goal the best sequence starting with it gets.
 
@@ -152,8 +155,8 @@ def first_action_costs(
     first action: the drivable distance to the goal after ``steps`` steps of its best
     collision-free sequence; if one reaches the goal at step ``t``, ``-(steps - t) * v_max * dt``
     (earlier is better, in the same metres); if all collide, :data:`DIED` plus the steps left
-    after the last survivor. A teacher's label for imitation: its ranking of the actions, not
-    just its choice.
+    after the last survivor. ``static_margin`` as in :func:`search`. A teacher's label for
+    imitation: its ranking of the actions, not just its choice.
     """
     sim, world = core.sim, core.world
     radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
@@ -172,7 +175,7 @@ def first_action_costs(
             xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
         )
         fa = act if t == 0 else first[parent]
-        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y)
+        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y) - static_margin
         centres, radii = discs(t)
         for (cx, cy), r in zip(centres, radii, strict=True):
             clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
@@ -225,9 +228,9 @@ class PredictiveController:
         horizon: steps predicted and searched (15 = 3 s at the scenarios' 0.2 s period).
         beam: most poses kept per search step.
         growth: metres added to each predicted disc's radius per step ahead.
-        margin: metres added to every predicted disc's radius (a wider berth: a teacher for
-            imitation whose plans survive the student's small errors); dropped for a step in
-            which no sequence survives the horizon with it.
+        margin: metres of berth beyond the collision distance, from the map and from every
+            predicted disc (a teacher for imitation whose plans survive the student's small
+            errors); dropped for a step in which no sequence survives the horizon with it.
     """
 
     def __init__(
@@ -279,6 +282,7 @@ class PredictiveController:
             cost = first_action_costs(
                 tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
                 self.horizon, discs, goal_distance, max(1, self.beam // len(core.action_table)),
+                margin,
             )  # fmt: skip
             if cost.min() < DIED:
                 break
@@ -290,7 +294,7 @@ class PredictiveController:
             discs, goal_distance = self._prediction(margin)
             res = search(
                 tuple(core.sim.pose[0]), tuple(core.sim.goal[0]), core.action_table, core,
-                self.horizon, discs, goal_distance, self.beam,
+                self.horizon, discs, goal_distance, self.beam, margin,
             )  # fmt: skip
             if res.reached or res.survived == self.horizon:
                 break
