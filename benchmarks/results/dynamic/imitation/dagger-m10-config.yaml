@@ -1,0 +1,65 @@
+scenario: env1-dynamic
+teacher: predictive beam=450 margin=0.1
+imitation:
+  rounds: 6
+  episodes_per_round: 100
+  beta: 0.5
+  epochs: 20
+  minibatch_size: 256
+  lr: 0.001
+  regret_coef: 10.0
+  regret_clip: 1.0
+  temperature: 0.005
+  seed: 0
+  workers: 2
+  eval_episodes: 200
+algo: ppo-sca
+total_steps: 1000000
+seed: 0
+num_envs: 32
+reward: default
+reward_options: {}
+action_type: discrete
+frame_stack: 1
+beams: 72
+path_hint: false
+lidar_scale: linear
+obstacle_tracks: 3
+n_steps: 128
+gamma: 0.99
+gae_lambda: 0.95
+lr: 0.0003
+anneal_lr: true
+update_epochs: 10
+num_minibatches: 4
+clip_coef: 0.2
+clip_vloss: false
+ent_coef: 0.01
+vf_coef: 0.5
+max_grad_norm: 0.5
+target_kl: 0.03
+norm_adv: true
+reward_scale: 0.1
+hidden_sizes:
+- 128
+- 128
+activation: tanh
+init_log_std: -0.5
+credit_assignment: true
+ca_segments: 4
+ca_kappa: 0.5
+ca_lambda: 0.5
+aux: true
+aux_coef: 0.1
+aux_beta: 0.5
+aux_feature_grad: 1.0
+aux_to_policy: true
+aux_logvar_min: -10.0
+aux_logvar_max: 5.0
+init_model: ''
+actor_frozen_steps: 0
+eval_every: 100000
+eval_episodes: 100
+eval_seed: 1000000
+checkpoint_every: 200000
+tensorboard: true
