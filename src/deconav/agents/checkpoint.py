@@ -63,3 +63,25 @@ def arrays_to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 def tensors_to_arrays(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
     return {k: v.numpy() for k, v in tensors.items()}
+
+
+def load_weights(
+    agent: torch.nn.Module, path: str | Path, obs_dim: int, num_actions: int, field: str
+) -> None:
+    """Load the networks of a saved PPO-family model (a file or a run directory's ``model.pt``)
+    into ``agent``, refusing one of other observations, actions or networks (``field`` names the
+    setting in the error)."""
+    file = Path(path)
+    file = file / "model.pt" if file.is_dir() else file
+    saved = load(file, MODEL_FORMAT)
+    if (int(saved["obs_dim"]), int(saved["num_actions"])) != (obs_dim, num_actions):
+        raise DecoNavError(
+            f"{file}: {field}: the model reads {saved['obs_dim']} values and has "
+            f"{saved['num_actions']} actions, this run {obs_dim} and {num_actions} "
+            "(same beams, obstacle_tracks, frame_stack and action_type?)"
+        )
+    try:
+        agent.load_state_dict(saved["model"])
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0]
+        raise DecoNavError(f"{file}: {field}: networks differ from this run's ({first})") from None

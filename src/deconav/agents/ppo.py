@@ -157,7 +157,7 @@ def train(
     iteration, global_step = 0, 0
     recent = collections.deque(maxlen=100)  # (return, outcome) of the latest episodes
     if state is None and cfg.init_model:
-        _load_init_model(agent, cfg.init_model, obs_dim, num_actions)
+        ckpt.load_weights(agent, cfg.init_model, obs_dim, num_actions, "init_model")
     if state is not None:
         agent.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
@@ -505,27 +505,6 @@ def save_model(
         },
         path,
     )
-
-
-def _load_init_model(agent: ActorCritic, path: str, obs_dim: int, num_actions: int) -> None:
-    """Start ``agent`` from the weights of a saved model (``init_model``)."""
-    from deconav.agents.policy import model_path
-
-    file = model_path(path)
-    saved = ckpt.load(file, ckpt.MODEL_FORMAT)
-    if (int(saved["obs_dim"]), int(saved["num_actions"])) != (obs_dim, num_actions):
-        raise DecoNavError(
-            f"{file}: init_model: the model reads {saved['obs_dim']} values and has "
-            f"{saved['num_actions']} actions, this run {obs_dim} and {num_actions} "
-            "(same beams, obstacle_tracks, frame_stack and action_type?)"
-        )
-    try:
-        agent.load_state_dict(saved["model"])
-    except RuntimeError as exc:
-        first = str(exc).splitlines()[0]
-        raise DecoNavError(
-            f"{file}: init_model: networks differ from this run's ({first})"
-        ) from None
 
 
 class _Interrupt:
