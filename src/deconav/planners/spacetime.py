@@ -42,6 +42,35 @@ def advance(x, y, th, v, w, dt: float):
     return x2, y2, (th2 + math.pi) % (2 * math.pi) - math.pi
 
 
+def _expand(xs, ys, ths, actions: np.ndarray, dt: float):
+    """Every pose under every action: ``(parent index, action, x, y, theta)`` of the children."""
+    n_act = len(actions)
+    parent = np.repeat(np.arange(len(xs)), n_act)
+    act = np.tile(np.arange(n_act), len(xs))
+    x, y, th = advance(xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt)
+    return parent, act, x, y, th
+
+
+def _collision_free(core: NavCore, x, y, discs_t, static_margin: float) -> np.ndarray:
+    """Poses at least the collision distance from the map (plus ``static_margin``) and from
+    the discs ``discs_t = (centres, radii)``."""
+    sim = core.sim
+    ox, oy = sim.origin
+    clear = clearance_many(sim.clear_field, ox, oy, 1.0 / sim.res, x, y) - static_margin
+    for (cx, cy), r in zip(*discs_t, strict=True):
+        clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
+    return clear >= core.world.robot.collision_radius
+
+
+def _cell_key(x, y, th) -> np.ndarray:
+    """One integer per merge cell (CELL in x and y, HEADINGS bins of heading)."""
+    return (
+        np.floor(x / CELL).astype(np.int64) * 100_003
+        + np.floor(y / CELL).astype(np.int64) * 101
+        + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
+    )
+
+
 @dataclass
 class SearchResult:
     """What :func:`search` found."""
@@ -79,14 +108,10 @@ def search(
         beam: most poses kept per step.
         static_margin: metres of clearance from the map kept beyond the collision distance.
     """
-    sim, world = core.sim, core.world
-    radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
-    ox, oy = sim.origin
-    inv_res = 1.0 / sim.res
+    tol, dt = core.world.episode.goal_tolerance, core.world.episode.dt
     gx, gy = goal
     xs, ys, ths = (np.array([c], dtype=np.float64) for c in start)
     history: list[tuple[np.ndarray, np.ndarray]] = []
-    n_act = len(actions)
 
     def trace(k: int, last: int | None) -> list[int]:
         seq = [] if last is None else [last]
@@ -97,16 +122,8 @@ def search(
         return seq[::-1]
 
     for t in range(steps):
-        parent = np.repeat(np.arange(len(xs)), n_act)
-        act = np.tile(np.arange(n_act), len(xs))
-        x, y, th = advance(
-            xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
-        )
-        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y) - static_margin
-        centres, radii = discs(t)
-        for (cx, cy), r in zip(centres, radii, strict=True):
-            clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
-        ok = clear >= radius
+        parent, act, x, y, th = _expand(xs, ys, ths, actions, dt)
+        ok = _collision_free(core, x, y, discs(t), static_margin)
         reached = ok & (np.hypot(x - gx, y - gy) < tol)
         if reached.any():
             k = int(np.flatnonzero(reached)[0])
@@ -118,12 +135,7 @@ def search(
             h = goal_distance(xs, ys)
             return SearchResult(trace(int(np.argmin(h)), None), False, t)
         x, y, th, parent, act = x[ok], y[ok], th[ok], parent[ok], act[ok]
-        key = (
-            np.floor(x / CELL).astype(np.int64) * 100_003
-            + np.floor(y / CELL).astype(np.int64) * 101
-            + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
-        )
-        _, keep = np.unique(key, return_index=True)
+        _, keep = np.unique(_cell_key(x, y, th), return_index=True)
         h = goal_distance(x[keep], y[keep])
         order = np.argsort(h, kind="stable")[:beam]
         keep = keep[order]
@@ -158,10 +170,7 @@ def first_action_costs(
     after the last survivor. ``static_margin`` as in :func:`search`. A teacher's label for
     imitation: its ranking of the actions, not just its choice.
     """
-    sim, world = core.sim, core.world
-    radius, tol, dt = world.robot.collision_radius, world.episode.goal_tolerance, world.episode.dt
-    ox, oy = sim.origin
-    inv_res = 1.0 / sim.res
+    tol, dt = core.world.episode.goal_tolerance, core.world.episode.dt
     gx, gy = goal
     n_act = len(actions)
     step_len = float(np.abs(actions[:, 0]).max()) * dt
@@ -169,17 +178,9 @@ def first_action_costs(
     xs, ys, ths = (np.array([c], dtype=np.float64) for c in start)
     first = np.array([-1])
     for t in range(steps):
-        parent = np.repeat(np.arange(len(xs)), n_act)
-        act = np.tile(np.arange(n_act), len(xs))
-        x, y, th = advance(
-            xs[parent], ys[parent], ths[parent], actions[act, 0], actions[act, 1], dt
-        )
+        parent, act, x, y, th = _expand(xs, ys, ths, actions, dt)
         fa = act if t == 0 else first[parent]
-        clear = clearance_many(sim.clear_field, ox, oy, inv_res, x, y) - static_margin
-        centres, radii = discs(t)
-        for (cx, cy), r in zip(centres, radii, strict=True):
-            clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
-        ok = clear >= radius
+        ok = _collision_free(core, x, y, discs(t), static_margin)
         dead = np.setdiff1d(np.unique(fa), np.unique(fa[ok]))  # last survivors died now
         cost[dead] = np.minimum(cost[dead], DIED + (steps - t))
         reached = ok & (np.hypot(x - gx, y - gy) < tol)
@@ -190,12 +191,7 @@ def first_action_costs(
         if not ok.any():
             break
         x, y, th, fa = x[ok], y[ok], th[ok], fa[ok]
-        key = (
-            np.floor(x / CELL).astype(np.int64) * 100_003
-            + np.floor(y / CELL).astype(np.int64) * 101
-            + np.floor((th + math.pi) / (2 * math.pi) * HEADINGS).astype(np.int64)
-        )
-        key = key * 16 + fa  # merge only within a first action
+        key = _cell_key(x, y, th) * 16 + fa  # merge only within a first action
         h_all = goal_distance(x, y)
         by_h = np.argsort(h_all, kind="stable")
         _, first_in = np.unique(key[by_h], return_index=True)
