@@ -53,6 +53,17 @@ def load(path: str | Path, expected_format: str) -> dict[str, Any]:
     return obj
 
 
+def load_resume(out: str | Path, expected_format: str, scenario: str) -> dict[str, Any]:
+    """The checkpoint of the run in ``out`` to resume, refusing one trained on another scenario."""
+    path = Path(out) / "checkpoint.pt"
+    state = load(path, expected_format)
+    if state["scenario"] != scenario:
+        raise DecoNavError(
+            f"{path}: scenario: the run trained on {state['scenario']!r}, not {scenario!r}"
+        )
+    return state
+
+
 def arrays_to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     out = {}
     for k, v in arrays.items():

@@ -306,12 +306,7 @@ def train(
     label = scenario_label(scenario)
     state = None
     if resume:
-        state = ckpt.load(out / "checkpoint.pt", CHECKPOINT_FORMAT)
-        if state["scenario"] != label:
-            raise DecoNavError(
-                f"{out / 'checkpoint.pt'}: scenario: the run trained on {state['scenario']!r}, "
-                f"not {label!r}"
-            )
+        state = ckpt.load_resume(out, CHECKPOINT_FORMAT, label)
         cfg = from_dict(state["config"], out / "checkpoint.pt")
     cfg = cfg or ddpg_config()
     if total_steps is not None:

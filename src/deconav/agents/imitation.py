@@ -50,7 +50,6 @@ from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.scenario import load_scenario
-from deconav.errors import DecoNavError
 
 CHECKPOINT_FORMAT = "deconav-imitation-checkpoint/1"
 
@@ -282,11 +281,7 @@ def imitate(
     label = scenario_label(scenario)
     state = None
     if resume:
-        state = ckpt.load(out / "checkpoint.pt", CHECKPOINT_FORMAT)
-        if state["scenario"] != label:
-            raise DecoNavError(
-                f"{out / 'checkpoint.pt'}: scenario: the run is on {state['scenario']!r}"
-            )
+        state = ckpt.load_resume(out, CHECKPOINT_FORMAT, label)
         cfg = from_dict(state["config"], out / "checkpoint.pt")
         icfg = ImitationConfig(**state["imitation"])
     sc = load_scenario(scenario)

@@ -41,7 +41,6 @@ from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
-from deconav.errors import DecoNavError
 
 
 def env_options(cfg: PPOConfig) -> dict[str, Any]:
@@ -109,12 +108,7 @@ def train(
     label = scenario_label(scenario)
     state = None
     if resume:
-        state = ckpt.load(out / "checkpoint.pt", ckpt.CHECKPOINT_FORMAT)
-        if state["scenario"] != label:
-            raise DecoNavError(
-                f"{out / 'checkpoint.pt'}: scenario: the run trained on {state['scenario']!r}, "
-                f"not {label!r}"
-            )
+        state = ckpt.load_resume(out, ckpt.CHECKPOINT_FORMAT, label)
         cfg = from_dict(state["config"], out / "checkpoint.pt")
     cfg = cfg or PPOConfig()
     if total_steps is not None:
