@@ -28,8 +28,11 @@ latest student) and ``best.pt`` (the student of the best evaluation).
 from __future__ import annotations
 
 import csv
+import ctypes
 import dataclasses
 import math
+import signal
+import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -313,7 +316,9 @@ def imitate(
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
     start = time.perf_counter()
     pool = (
-        ProcessPoolExecutor(icfg.workers, mp_context=get_context("spawn"))
+        ProcessPoolExecutor(
+            icfg.workers, mp_context=get_context("spawn"), initializer=_exit_with_parent
+        )
         if icfg.workers > 1
         else None
     )
@@ -412,6 +417,13 @@ def imitate(
     return ImitationResult(
         out, icfg.rounds, n, best_eval, wall_offset + time.perf_counter() - start
     )
+
+
+def _exit_with_parent() -> None:
+    """In a collection worker: ask Linux to end it when the DAgger process dies. A killed
+    parent runs no ``finally``, and its idle workers would otherwise wait for work forever."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _append_row(path: Path, row: dict[str, Any], fresh: bool) -> None:
