@@ -192,12 +192,9 @@ def _slab_ranges(occupied, res, origin, x, y, ang, rmax):
     return out
 
 
-def test_ranges_against_exact_entry_into_the_first_occupied_cell():
-    """From random poses in cluttered env2, against slab intersection with every cell (of the
-    grid with corner-only gaps closed): a beam never stops short of the first occupied cell by
-    more than the final bisection's 1/8 cell, and at least 99 % are within 1/8 cell of it. The
-    rest read too far: a sampled march can step past the corner of a cell the ray only clips
-    (0.38 % of beams on env2; an exact traversal fixed it but cost 30 % of the scan time)."""
+def _env2_beams_and_truth(lidar_method):
+    """Our ranges and the slab truth for 100 random poses x 24 beams in cluttered env2 (on the
+    grid with corner-only gaps closed, which is what the lidar sees)."""
     from deconav.envs.scenario import load_scenario
     from deconav.sim.grid import close_diagonal_gaps
 
@@ -211,18 +208,120 @@ def test_ranges_against_exact_entry_into_the_first_occupied_cell():
     x = world.grid.origin[0] + (cells[:, 1] + rng.uniform(0, 1, n)) * world.grid.resolution
     y = world.grid.origin[1] + (cells[:, 0] + rng.uniform(0, 1, n)) * world.grid.resolution
     th = rng.uniform(-math.pi, math.pi, n)
-    ours = scan(world, x, y, th).ravel()
+    ours = scan(world, x, y, th, lidar_method=lidar_method).ravel()
     offsets = world.lidar.offsets
     ang = (th[:, None] + offsets[None, :]).ravel()
     truth = _slab_ranges(occupied, framed.resolution, framed.origin, np.repeat(x, len(offsets)),
                          np.repeat(y, len(offsets)), ang, world.lidar.range_max)  # fmt: skip
-    err = (ours - truth) / framed.resolution
+    return ours, truth, framed.resolution
+
+
+def test_edge_ranges_are_the_exact_entry_into_the_first_occupied_cell():
+    """The default lidar intersects beams with the grid's boundary edges: exact, to rounding."""
+    ours, truth, _ = _env2_beams_and_truth("edges")
+    np.testing.assert_allclose(ours, truth, rtol=0, atol=1e-9)
+
+
+def test_march_ranges_against_exact_entry_into_the_first_occupied_cell():
+    """The grid march (for maps with too many edges): a beam never stops short of the first
+    occupied cell by more than the final bisection's 1/8 cell, and at least 99 % are within 1/8
+    cell of it. The rest read too far: a sampled march can step past the corner of a cell the
+    ray only clips (0.38 % of beams on env2)."""
+    ours, truth, res = _env2_beams_and_truth("march")
+    err = (ours - truth) / res
     assert err.min() >= -0.125 - 1e-9
     assert np.mean(np.abs(err) <= 0.125 + 1e-9) >= 0.99
 
 
+def test_auto_takes_edges_on_shipped_maps_and_march_on_a_speckled_one():
+    from deconav.envs.scenario import load_scenario
+
+    for name in ("env1-static", "env2-dynamic", "floor20-static"):
+        assert BatchSim(load_scenario(name).world, 1, seed=0).lidar_method == "edges"
+    # A scanned map full of single-cell speckle: thousands of tiny edges in every tile.
+    rng = np.random.default_rng(0)
+    occ = rng.random((400, 400)) < 0.02
+    world = WorldSpec(OccupancyGrid(occ, RES, (-5.0, -5.0)), lidar=LidarSpec(range_max=3.5))
+    assert BatchSim(world, 1, seed=0).lidar_method == "march"
+    with pytest.raises(ValueError, match="lidar method"):
+        BatchSim(world, 1, seed=0, lidar_method="raytrace")
+
+
+def test_boundary_edges_of_hand_made_grids():
+    from deconav.sim.edges import boundary_edges
+
+    # One occupied cell at row 1, col 2 of a 3 x 4 grid, 0.5 m cells, origin (-1, 0).
+    occ = np.zeros((3, 4), dtype=bool)
+    occ[1, 2] = True
+    edges, axis = boundary_edges(occ, 0.5, (-1.0, 0.0))
+    got = sorted(zip(axis.tolist(), map(tuple, edges.tolist()), strict=True))
+    # The cell spans x in [0, 0.5], y in [0.5, 1.0].
+    assert got == [
+        (0, (0.0, 0.5, 1.0, 1.0)),  # left side: occupied toward +x
+        (0, (0.5, 0.5, 1.0, -1.0)),  # right side: occupied toward -x
+        (1, (0.5, 0.0, 0.5, 1.0)),  # bottom: occupied toward +y
+        (1, (1.0, 0.0, 0.5, -1.0)),  # top: occupied toward -y
+    ]
+    # A 2 x 3 block gives 4 merged runs, and a free hole inside a block gives its own 4.
+    occ = np.zeros((6, 6), dtype=bool)
+    occ[1:3, 1:4] = True
+    edges, axis = boundary_edges(occ, 1.0, (0.0, 0.0))
+    assert len(edges) == 4
+    assert sorted((edges[:, 2] - edges[:, 1]).tolist()) == [2.0, 2.0, 3.0, 3.0]
+    occ = np.ones((5, 5), dtype=bool)
+    occ[2, 2] = False
+    edges, _ = boundary_edges(occ, 1.0, (0.0, 0.0))
+    assert len(edges) == 4 and np.all(edges[:, 2] - edges[:, 1] == 1.0)
+
+
+def test_every_edge_in_range_of_a_point_is_in_its_tile_list():
+    """Tiles may list extra edges, never miss one a beam from inside the tile could reach."""
+    from deconav.envs.scenario import load_scenario
+    from deconav.sim.batch import _lidar_maps
+
+    world = load_scenario("floor20-static").world
+    framed = world.grid.framed()
+    _, ix = _lidar_maps(framed, 3.5, "edges")
+    x0, y0, inv_tile, cols, _ = ix.geometry
+    rng = np.random.default_rng(2)
+    ext = framed.extent
+    px = rng.uniform(ext[0], ext[1], 500)
+    py = rng.uniform(ext[2], ext[3], 500)
+    e, vertical = ix.edges, ix.axis == 0
+    ex0 = np.where(vertical, e[:, 0], e[:, 1])
+    ex1 = np.where(vertical, e[:, 0], e[:, 2])
+    ey0 = np.where(vertical, e[:, 1], e[:, 0])
+    ey1 = np.where(vertical, e[:, 2], e[:, 0])
+    for x, y in zip(px, py, strict=True):
+        d = np.hypot(np.clip(x, ex0, ex1) - x, np.clip(y, ey0, ey1) - y)
+        k = int((y - y0) * inv_tile) * int(cols) + int((x - x0) * inv_tile)
+        listed = set(ix.index[ix.start[k] : ix.start[k + 1]].tolist())
+        assert set(np.flatnonzero(d <= 3.5).tolist()) <= listed
+
+
+@pytest.mark.parametrize("name", ["env2-static", "floor20-static"])
+def test_dense_batchsim_scans_equal_testing_every_edge_against_every_beam(name):
+    """From 64 beams on, each edge is tested only against the beams in its angular window; the
+    ranges must be what testing every beam gives (``scan``)."""
+    import dataclasses
+
+    from deconav.envs.scenario import load_scenario
+
+    sc = load_scenario(name)
+    for beams in (64, 360, 1000):
+        lidar = dataclasses.replace(sc.world.lidar, beams=beams, range_min=0.0)
+        world = dataclasses.replace(sc.world, lidar=lidar)
+        sim = BatchSim(world, 200, seed=1)
+        sim.reset()
+        for _ in range(5):
+            sim.step(np.tile([0.2, 0.7], (200, 1)))
+        full = scan(world, sim.pose[:, 0], sim.pose[:, 1], sim.pose[:, 2])
+        np.testing.assert_allclose(sim.ranges, full, rtol=0, atol=1e-6)  # float32 ranges
+
+
+@pytest.mark.parametrize("method", ["edges", "march"])
 @pytest.mark.parametrize("anti", [False, True])
-def test_one_pixel_diagonal_grid_stops_every_beam(anti):
+def test_one_pixel_diagonal_grid_stops_every_beam(anti, method):
     """A raw grid (as from a map_server image) whose wall cells touch only at corners."""
     n = 200
     occ = np.eye(n, dtype=bool)
@@ -240,7 +339,8 @@ def test_one_pixel_diagonal_grid_stops_every_beam(anti):
     side = rng.choice([-1.0, 1.0], m)  # start on either side of the wall
     p = along[:, None] * u - (side * off)[:, None] * nrm
     ang = np.arctan2(side * nrm[1], side * nrm[0]) + rng.uniform(-0.6, 0.6, m)
-    r = scan(world, p[:, 0], p[:, 1], ang, beam_offsets=np.array([0.0]))[:, 0]
+    r = scan(world, p[:, 0], p[:, 1], ang, beam_offsets=np.array([0.0]), lidar_method=method)
+    r = r[:, 0]
     cos_inc = np.cos(ang) * side * nrm[0] + np.sin(ang) * side * nrm[1]
     truth = off / cos_inc  # to the wall's centre line
     # Measured across the wall: the cells covering the line reach 0.71 cell from it, a cell

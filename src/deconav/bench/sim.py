@@ -39,11 +39,12 @@ def sim_rate(
     min_steps: int = 200_000,
     repeats: int = 3,
     seed: int = 0,
+    lidar_method: str = "auto",
 ) -> float:
     """Env-steps/s of :class:`BatchSim` alone (kinematics, discs, collision, lidar, resets)."""
     sc = load_scenario(scenario)
     world = dataclasses.replace(sc.world, lidar=dataclasses.replace(sc.world.lidar, beams=beams))
-    sim = BatchSim(world, num_envs, seed=seed)
+    sim = BatchSim(world, num_envs, seed=seed, lidar_method=lidar_method)
     sim.reset()
     rng = np.random.default_rng(seed)
     cmds = [
@@ -111,7 +112,7 @@ def run_sim_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     repeats = 1 if quick else 3
     results: dict[str, Any] = {
         "machine": {
-            "cpu": platform.processor() or platform.machine(),
+            "cpu": cpu_model(),
             "threads": numba.get_num_threads(),
             "python": platform.python_version(),
             "numba": numba.__version__,
@@ -125,12 +126,41 @@ def run_sim_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
             work = steps if beams == 24 else steps // 10
             rate = sim_rate("env2-dynamic", beams, n, min_steps=work, repeats=repeats)
             results["sim"].append({"beams": beams, "num_envs": n, "steps_per_s": rate})
+    # The same steps with the grid march instead of the exact edge lidar, as a same-run ratio.
+    results["lidar_edges_vs_march"] = []
+    for beams in (24, 360):
+        work = steps if beams == 24 else steps // 10
+        edges = next(r for r in results["sim"] if r["beams"] == beams and r["num_envs"] == 256)
+        march = sim_rate("env2-dynamic", beams, 256, work, repeats, lidar_method="march")
+        results["lidar_edges_vs_march"].append(
+            {"beams": beams, "num_envs": 256, "march_steps_per_s": march,
+             "ratio": edges["steps_per_s"] / march}
+        )  # fmt: skip
     results["floor20_b24_n256"] = sim_rate("floor20-static", 24, 256, steps, repeats)
     results["vector_env_b24_n64"] = vector_env_rate("env2-dynamic", 64, steps, repeats)
     results["first_call_s"] = first_call_seconds(1 if quick else 3)
     if peer:
         results["peer"] = _peer(results, quick)
     return results
+
+
+def cpu_model() -> str:
+    """The CPU's model name, family and model (machines of one kind differ between days; a VM
+    may show only a brand), else the architecture."""
+    fields: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                fields.setdefault(key.strip(), value.strip())
+                if not line.strip():
+                    break  # the first processor is enough
+    except OSError:
+        pass
+    name = fields.get("model name")
+    if not name:
+        return platform.processor() or platform.machine()
+    return f"{name} (family {fields.get('cpu family', '?')}, model {fields.get('model', '?')})"
 
 
 def _peer(results: dict[str, Any], quick: bool) -> dict[str, Any]:
@@ -167,6 +197,11 @@ def format_table(results: dict[str, Any]) -> str:
     ]
     for r in results["sim"]:
         lines.append(f"{r['beams']:>6} {r['num_envs']:>9} {r['steps_per_s']:>14,.0f}")
+    for r in results.get("lidar_edges_vs_march", []):
+        lines.append(
+            f"  B={r['beams']}, N={r['num_envs']} with the grid march instead of exact edges: "
+            f"{r['march_steps_per_s']:,.0f} steps/s (edges {r['ratio']:.2f}x)"
+        )
     lines += [
         "",
         f"floor20-static (20 m x 20 m map_server), B=24, N=256: "

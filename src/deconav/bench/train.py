@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import statistics
 import tempfile
 import time
@@ -26,6 +25,7 @@ import torch
 
 from deconav.agents.config import PPOConfig, train_config
 from deconav.agents.ppo import env_options, train, training_seeds
+from deconav.bench.sim import cpu_model
 from deconav.envs.core import SUCCESS
 from deconav.envs.episodes import run_seeded_episodes
 from deconav.envs.vector_env import DecoNavVectorEnv
@@ -180,7 +180,7 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     seeds = [0] if quick else [0, 1, 2]
     eval_every = 40_960
     res: dict[str, Any] = {
-        "machine": {"cpu": platform.processor() or platform.machine(), "torch_threads": 1},
+        "machine": {"cpu": cpu_model(), "torch_threads": 1},
         "date": time.strftime("%Y-%m-%d"),
         "scenario": scenario,
         "config": {

@@ -14,20 +14,37 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numba
 import numpy as np
 from scipy import ndimage
 
 from deconav.errors import DecoNavError
 from deconav.sim import kernels
+from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
 from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
 from deconav.sim.world import MOTIONS, WorldSpec
 
+LIDAR_METHODS = ("auto", "edges", "march")
 
-def _march_field(framed: OccupancyGrid) -> np.ndarray:
-    """The lidar's march steps for a framed grid, with corner-only gaps closed."""
-    closed = OccupancyGrid(close_diagonal_gaps(framed.occupied), framed.resolution, framed.origin)
-    return kernels.march_field(closed.clearance, framed.resolution)
+
+def _lidar_maps(
+    framed: OccupancyGrid, range_max: float, method: str = "auto"
+) -> tuple[np.ndarray, EdgeIndex]:
+    """The lidar's view of a framed grid, with corner-only gaps closed: the march steps, and the
+    boundary edges per tile (empty for the march: on ``"auto"`` when the map has too many edges
+    for them to pay)."""
+    if method not in LIDAR_METHODS:
+        raise ValueError(f"lidar method must be one of {LIDAR_METHODS}, got {method!r}")
+    occupied = close_diagonal_gaps(framed.occupied)
+    closed = OccupancyGrid(occupied, framed.resolution, framed.origin)
+    march = kernels.march_field(closed.clearance, framed.resolution)
+    if method == "march":
+        return march, EdgeIndex.empty()
+    edges, axis = boundary_edges(occupied, framed.resolution, framed.origin)
+    x0, x1, y0, y1 = framed.extent
+    index = tile_index(edges, axis, (x0, y0, x1, y1), range_max)
+    if len(edges) == 0 or (method == "auto" and index.mean_per_tile > MAX_EDGES_PER_TILE):
+        index = EdgeIndex.empty()
+    return march, index
 
 
 def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -45,9 +62,18 @@ class BatchSim:
         world: the scenario's map, robot, lidar, episode rules and moving obstacles.
         num_envs: number of environments stepped together.
         seed: environment ``i`` is seeded with ``seed + i``; None draws fresh entropy.
+        lidar_method: ``"edges"`` intersects beams exactly with the map's boundary edges,
+            ``"march"`` sphere-traces the grid (within 1/8 cell, rarely a cell corner further);
+            ``"auto"`` takes edges unless the map has so many that the march is cheaper.
     """
 
-    def __init__(self, world: WorldSpec, num_envs: int, seed: int | None = None):
+    def __init__(
+        self,
+        world: WorldSpec,
+        num_envs: int,
+        seed: int | None = None,
+        lidar_method: str = "auto",
+    ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.world = world
@@ -58,7 +84,9 @@ class BatchSim:
         self.clear_field = framed.clearance
         self.origin = framed.origin
         self.res = float(grid.resolution)
-        self.march_field = _march_field(framed)
+        self.march_field, self.edge_index = _lidar_maps(framed, lidar.range_max, lidar_method)
+        e = self.edge_index
+        self._edge_args = (e.edges, e.axis, e.start, e.index, e.geometry)
         self.beam_cos = np.cos(lidar.offsets)
         self.beam_sin = np.sin(lidar.offsets)
 
@@ -83,7 +111,7 @@ class BatchSim:
         self._every = np.arange(n)
         # Below this many envs, launching threads costs more than it saves (4x at N = 1).
         self._serial = n < 16
-        self._work = np.zeros((n, 4, b))  # per-env lidar scratch (directions, march state)
+        self._work = np.zeros((n, 6, b))  # per-env lidar scratch (directions, march state)
         self._act = np.zeros((n, b), dtype=np.int64)
 
         dt = ep.dt
@@ -182,9 +210,11 @@ class BatchSim:
         if len(rows) == 0:
             return
         # A few resets (the usual autoreset) are cheaper on this thread than on the pool.
-        self._launch(kernels.reset_kernel, len(rows) < 16 or self._serial, rows,
+        serial = len(rows) < 16 or self._serial
+        reset = kernels.reset_kernel_serial if serial else kernels.reset_kernel
+        reset(rows,
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
+            self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
             self.start_cands, self.goal_cands, self.disc_cands,
             ep.min_goal_distance, ep.spawn_clearance, ep.goal_tolerance, w.robot.collision_radius,
             self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
@@ -206,10 +236,11 @@ class BatchSim:
         """
         r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        self._launch(kernels.step_kernel, self._serial,
+        step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
+        step(
             np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, self.march_field, ox, oy, self.res, 1.0 / self.res,
+            self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
             r.v_max, r.w_max, self._dv, self._dw, ep.dt, r.collision_radius, ep.goal_tolerance,
             ep.max_steps,
             self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
@@ -220,16 +251,10 @@ class BatchSim:
             self.collided, self.reached, self.truncated,
         )  # fmt: skip
 
-    def _launch(self, kernel, serial: bool, *args) -> None:
-        if not serial:
-            kernel(*args)
-            return
-        threads = numba.get_num_threads()
-        numba.set_num_threads(1)
-        try:
-            kernel(*args)
-        finally:
-            numba.set_num_threads(threads)
+    @property
+    def lidar_method(self) -> str:
+        """``"edges"`` (exact tests against the map's boundary edges) or ``"march"`` (grid)."""
+        return "edges" if len(self.edge_index.edges) else "march"
 
     def scan(
         self,
@@ -246,7 +271,7 @@ class BatchSim:
             discs: optional ``(M, 3)`` array of ``(x, y, radius)`` fixed discs to include.
             beam_offsets: beam angles relative to theta; defaults to the scenario's lidar.
         """
-        return scan(self.world, x, y, theta, discs, beam_offsets)
+        return scan(self.world, x, y, theta, discs, beam_offsets, self.lidar_method)
 
 
 def scan(
@@ -256,8 +281,10 @@ def scan(
     theta: np.ndarray | Sequence[float],
     discs: np.ndarray | None = None,
     beam_offsets: np.ndarray | None = None,
+    lidar_method: str = "auto",
 ) -> np.ndarray:
-    """Noise-free lidar ranges of ``world`` from arbitrary poses; see :meth:`BatchSim.scan`."""
+    """Noise-free lidar ranges of ``world`` from arbitrary poses; see :meth:`BatchSim.scan`
+    (and :class:`BatchSim` for ``lidar_method``)."""
     grid = world.grid.framed()
     xs = np.ascontiguousarray(np.atleast_1d(x), dtype=np.float64)
     ys = np.ascontiguousarray(np.atleast_1d(y), dtype=np.float64)
@@ -265,10 +292,12 @@ def scan(
     offsets = world.lidar.offsets if beam_offsets is None else np.asarray(beam_offsets, float)
     d = np.zeros((0, 3)) if discs is None else np.asarray(discs, dtype=np.float64).reshape(-1, 3)
     out = np.zeros((xs.shape[0], offsets.shape[0]))
-    work = np.zeros((xs.shape[0], 4, offsets.shape[0]))
+    work = np.zeros((xs.shape[0], 6, offsets.shape[0]))
     act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
+    march, e = _lidar_maps(grid, world.lidar.range_max, lidar_method)
     kernels.scan_kernel(
-        xs, ys, ths, _march_field(grid), grid.origin[0], grid.origin[1], float(grid.resolution),
+        xs, ys, ths, march, e.edges, e.axis, e.start, e.index, e.geometry,
+        grid.origin[0], grid.origin[1], float(grid.resolution),
         1.0 / grid.resolution, np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
         np.cos(offsets), np.sin(offsets), world.lidar.range_max, work, act, out,
     )  # fmt: skip

@@ -7,9 +7,12 @@ runs once per batch step, not once per environment.
 Randomness uses one SplitMix64 stream per environment (``rng[i]``), so an environment's episode
 depends only on its own seed, never on thread scheduling or the batch size.
 
-Lidar beams march through the static map by sphere tracing on the clearance field (each step
-jumps by the distance to the nearest obstacle, less a cell for safety), then bisect to the
-boundary of the first occupied cell; moving discs are intersected analytically.
+The lidar stops at the first occupied cell. Where the map's boundary is a few hundred straight
+cell sides (every shipped scenario), each beam is intersected with those edges exactly
+(:mod:`deconav.sim.edges`); on a map with many more (a noisy scanned floor plan) beams march
+through the grid by sphere tracing on the clearance field instead (each step jumps by the
+distance to the nearest obstacle, less a cell for safety, then one bisection). Moving discs are
+intersected analytically.
 """
 
 from __future__ import annotations
@@ -171,6 +174,107 @@ def _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
 
 
 @njit(cache=True, inline="always")
+def _cast_edges(
+    edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
+    rmax, t,
+):  # fmt: skip
+    """Exact ranges along ``(bc[b], bs[b])`` to the first occupied cell, from the grid's boundary
+    edges (see :mod:`deconav.sim.edges`); ``ic``, ``is_`` are ``1 / bc``, ``1 / bs`` (0 where
+    the direction component is 0). Writes metres into ``t``, ``rmax`` for a miss.
+
+    ``windowed`` says the beams are evenly spaced, beam b at ``th + 2 pi b / B``: then each edge
+    is tested only against the beams in its angular window (two atan2 per edge, worth it for
+    many beams). Otherwise every beam is tested, in branch-free arithmetic that compiles to
+    vector code.
+    """
+    n_beams = bc.shape[0]
+    spacing = _TWO_PI / n_beams
+    for b in range(n_beams):
+        t[b] = rmax
+    cols = int(tile_geom[3])
+    rows = int(tile_geom[4])
+    tc = min(max(int((x - tile_geom[0]) * tile_geom[2]), 0), cols - 1)
+    tr = min(max(int((y - tile_geom[1]) * tile_geom[2]), 0), rows - 1)
+    k = tr * cols + tc
+    for j in range(tile_start[k], tile_start[k + 1]):
+        e = tile_index[j]
+        pos, lo, hi, side = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+        if edge_axis[e] == 0:  # the line x = pos
+            gap = pos - x
+            along = y
+            inv = ic
+            dirs = bs
+        else:  # the line y = pos
+            gap = pos - y
+            along = x
+            inv = is_
+            dirs = bc
+        if gap * side < 0.0 or abs(gap) > rmax or lo - along > rmax or along - hi > rmax:
+            continue  # seen from its occupied side, or out of range
+        if not windowed:
+            for b in range(n_beams):
+                tb = gap * inv[b]
+                h = along + tb * dirs[b]
+                hit = (side * inv[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
+                t[b] = tb if hit else t[b]
+            continue
+        # Evenly spaced beams: only those between the bearings of the two ends can hit.
+        if edge_axis[e] == 0:
+            a0 = math.atan2(lo - y, gap)
+            a1 = math.atan2(hi - y, gap)
+        else:
+            a0 = math.atan2(gap, lo - x)
+            a1 = math.atan2(gap, hi - x)
+        span = _wrap(a1 - a0)
+        first = a0 if span >= 0.0 else a1
+        k0 = int(math.floor(_wrap(first - th) / spacing)) - 1  # a beam of slack each side
+        count = min(int(math.ceil(abs(span) / spacing)) + 3, n_beams)
+        for j in range(count):
+            b = (k0 + j) % n_beams  # numba follows Python: never negative
+            tb = gap * inv[b]
+            h = along + tb * dirs[b]
+            if side * inv[b] > 0.0 and tb >= 0.0 and h >= lo and h <= hi and tb < t[b]:
+                t[b] = tb
+
+
+@njit(cache=True, inline="always")
+def _cast_map(
+    march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    x, y, th, beam_cos, beam_sin, windowed, rmax, w, act,
+):  # fmt: skip
+    """Static-map ranges of the beams at ``th + offsets`` from (x, y), into ``w[2]``
+    (``windowed``: the offsets are ``2 pi b / B``, see :func:`_cast_edges`).
+
+    ``w`` is ``(6, beams)`` scratch: rows 0-1 get the beam directions (for the disc casts),
+    row 2 the ranges. Exact edge tests when the map has an edge index, else the grid march.
+    """
+    ct = math.cos(th)
+    st = math.sin(th)
+    bc = w[0]
+    bs = w[1]
+    t = w[2]
+    for b in range(beam_cos.shape[0]):
+        bc[b] = ct * beam_cos[b] - st * beam_sin[b]
+        bs[b] = st * beam_cos[b] + ct * beam_sin[b]
+    if edges.shape[0] == 0:
+        _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, w[3], act)
+        return
+    if _cell_clearance(march, ox, oy, inv_res, x, y) <= 0.0:
+        for b in range(bc.shape[0]):
+            t[b] = 0.0  # the sensor itself is inside an obstacle (or off the map)
+        return
+    ic = w[4]
+    is_ = w[5]
+    for b in range(bc.shape[0]):
+        ic[b] = 1.0 / bc[b] if bc[b] != 0.0 else 0.0
+        is_[b] = 1.0 / bs[b] if bs[b] != 0.0 else 0.0
+    _cast_edges(
+        edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
+        rmax, t,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
 def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
     """Shorten ranges ``t`` where beams ``(bc, bs)`` from (x, y) hit the disc (cx, cy, r) first."""
     fx = x - cx
@@ -246,7 +350,8 @@ def _wrap(a):
 
 @njit(cache=True, inline="always")
 def _sense(
-    i, pose, goal, clear, march, ox, oy, res, inv_res,
+    i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+    ox, oy, res, inv_res,
     disc_pos, disc_active, disc_radius,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
     ranges, clearance, goal_dist, heading_err,
@@ -266,15 +371,13 @@ def _sense(
     dy = goal[i, 1] - y
     goal_dist[i] = math.hypot(dx, dy)
     heading_err[i] = _wrap(math.atan2(dy, dx) - th)
-    ct = math.cos(th)
-    st = math.sin(th)
+    _cast_map(
+        march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+        x, y, th, beam_cos, beam_sin, beam_cos.shape[0] >= WINDOW_BEAMS, range_max, work[i], act[i],
+    )  # fmt: skip
     bc = work[i, 0]
     bs = work[i, 1]
     t = work[i, 2]
-    for b in range(beam_cos.shape[0]):
-        bc[b] = ct * beam_cos[b] - st * beam_sin[b]
-        bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-    _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, range_max, t, work[i, 3], act[i])
     windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     for m in range(n_disc):
         if disc_active[i, m]:
@@ -369,102 +472,121 @@ def _sample_point(cands, rng, i, res):
 # Batch kernels
 
 
-@njit(cache=True, parallel=True, fastmath=_FAST)
-def step_kernel(
-    cmd, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, ox, oy, res, inv_res,
+@njit(cache=True, fastmath=_FAST)
+def _step_env(
+    i, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
     v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
     ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
 ):  # fmt: skip
-    """Advance every environment by one control period and sense the new state.
+    """Advance environment ``i`` by one control period and sense its new state.
 
     ``cmd[i] = (v, w)`` in m/s and rad/s, already validated; it is clipped to the limits here.
     """
-    n = pose.shape[0]
     n_disc = disc_pos.shape[1]
-    for i in prange(n):
-        # Velocity command, clipped to limits and optional acceleration limits.
-        v = min(max(cmd[i, 0], 0.0), v_max)
-        w = min(max(cmd[i, 1], -w_max), w_max)
-        v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
-        w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
-        vel[i, 0] = v
-        vel[i, 1] = w
-        # Exact unicycle integration over the period (an arc, or a line when w = 0).
-        x = pose[i, 0]
-        y = pose[i, 1]
-        th = pose[i, 2]
-        if abs(w) > 1e-9:
-            th2 = th + w * dt
-            x += v / w * (math.sin(th2) - math.sin(th))
-            y -= v / w * (math.cos(th2) - math.cos(th))
-        else:
-            th2 = th
-            x += v * dt * math.cos(th)
-            y += v * dt * math.sin(th)
-        path_len[i] += v * dt  # arc length driven
-        pose[i, 0] = x
-        pose[i, 1] = y
-        pose[i, 2] = _wrap(th2)
-        steps[i] += 1
+    # Velocity command, clipped to limits and optional acceleration limits.
+    v = min(max(cmd[i, 0], 0.0), v_max)
+    w = min(max(cmd[i, 1], -w_max), w_max)
+    v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
+    w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
+    vel[i, 0] = v
+    vel[i, 1] = w
+    # Exact unicycle integration over the period (an arc, or a line when w = 0).
+    x = pose[i, 0]
+    y = pose[i, 1]
+    th = pose[i, 2]
+    if abs(w) > 1e-9:
+        th2 = th + w * dt
+        x += v / w * (math.sin(th2) - math.sin(th))
+        y -= v / w * (math.cos(th2) - math.cos(th))
+    else:
+        th2 = th
+        x += v * dt * math.cos(th)
+        y += v * dt * math.sin(th)
+    path_len[i] += v * dt  # arc length driven
+    pose[i, 0] = x
+    pose[i, 1] = y
+    pose[i, 2] = _wrap(th2)
+    steps[i] += 1
 
-        # Moving and appearing obstacles.
-        for m in range(n_disc):
-            r = disc_radius[m]
-            if not disc_active[i, m]:
-                if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
-                    # Material is not dropped onto the robot: wait until it has moved away.
-                    if (
-                        math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1])
-                        > r + collision_radius + 0.3
-                    ):
-                        disc_active[i, m] = True
-                continue
-            kind = disc_kind[m]
-            if kind == PATROL:
-                k = disc_wp_idx[i, m]
-                tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
-                ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
-                dist = math.hypot(tx, ty)
-                hop = disc_speed[i, m] * dt
-                if dist <= hop:
-                    disc_pos[i, m, 0] = disc_wp[m, k, 0]
-                    disc_pos[i, m, 1] = disc_wp[m, k, 1]
-                    disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
-                elif dist > 0.0:
-                    disc_pos[i, m, 0] += tx / dist * hop
-                    disc_pos[i, m, 1] += ty / dist * hop
-                    disc_vel[i, m, 0] = tx / dist * disc_speed[i, m]
-                    disc_vel[i, m, 1] = ty / dist * disc_speed[i, m]
-            elif kind == BOUNCE or kind == WANDER:
-                if kind == WANDER:
-                    vx = disc_vel[i, m, 0]
-                    vy = disc_vel[i, m, 1]
-                    ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
-                    sp = disc_speed[i, m]
-                    disc_vel[i, m, 0] = sp * math.cos(ang)
-                    disc_vel[i, m, 1] = sp * math.sin(ang)
-                _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
+    # Moving and appearing obstacles.
+    for m in range(n_disc):
+        r = disc_radius[m]
+        if not disc_active[i, m]:
+            if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
+                # Material is not dropped onto the robot: wait until it has moved away.
+                if (
+                    math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1])
+                    > r + collision_radius + 0.3
+                ):
+                    disc_active[i, m] = True
+            continue
+        kind = disc_kind[m]
+        if kind == PATROL:
+            k = disc_wp_idx[i, m]
+            tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
+            ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
+            dist = math.hypot(tx, ty)
+            hop = disc_speed[i, m] * dt
+            if dist <= hop:
+                disc_pos[i, m, 0] = disc_wp[m, k, 0]
+                disc_pos[i, m, 1] = disc_wp[m, k, 1]
+                disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
+            elif dist > 0.0:
+                disc_pos[i, m, 0] += tx / dist * hop
+                disc_pos[i, m, 1] += ty / dist * hop
+                disc_vel[i, m, 0] = tx / dist * disc_speed[i, m]
+                disc_vel[i, m, 1] = ty / dist * disc_speed[i, m]
+        elif kind == BOUNCE or kind == WANDER:
+            if kind == WANDER:
+                vx = disc_vel[i, m, 0]
+                vy = disc_vel[i, m, 1]
+                ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
+                sp = disc_speed[i, m]
+                disc_vel[i, m, 0] = sp * math.cos(ang)
+                disc_vel[i, m, 1] = sp * math.sin(ang)
+            _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
-        _sense(
-            i, pose, goal, clear, march, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
-            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
-            ranges, clearance, goal_dist, heading_err,
-        )  # fmt: skip
-        if clearance[i] < min_clear[i]:
-            min_clear[i] = clearance[i]
-        collided[i] = clearance[i] < collision_radius
-        reached[i] = (not collided[i]) and goal_dist[i] < goal_tol
-        truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
+    _sense(
+        i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+        ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+        ranges, clearance, goal_dist, heading_err,
+    )  # fmt: skip
+    if clearance[i] < min_clear[i]:
+        min_clear[i] = clearance[i]
+    collided[i] = clearance[i] < collision_radius
+    reached[i] = (not collided[i]) and goal_dist[i] < goal_tol
+    truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
 
 
-@njit(cache=True, parallel=True)
-def reset_kernel(
-    rows, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, ox, oy, res, inv_res,
+# The drivers below run a per-environment body over a batch, on numba's thread pool or on the
+# calling thread. Both exist because a parallel launch costs more than it saves for a few
+# environments (4x at N = 1), and switching the pool to one thread per call (set_num_threads)
+# costs as much again. Arguments are the body's, after ``i`` (or ``rows`` for reset).
+
+
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def step_kernel(*args):
+    """:func:`_step_env` for every environment, in parallel."""
+    for i in prange(args[0].shape[0]):
+        _step_env(i, *args)
+
+
+@njit(cache=True, fastmath=_FAST)
+def step_kernel_serial(*args):
+    """:func:`_step_env` for every environment, on this thread."""
+    for i in range(args[0].shape[0]):
+        _step_env(i, *args)
+
+
+@njit(cache=True)
+def _reset_env(
+    i, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
     start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
@@ -473,118 +595,129 @@ def reset_kernel(
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
     ranges, clearance, goal_dist, heading_err,
 ):  # fmt: skip
-    """Start a new episode in environments ``rows`` (indices), then sense them.
+    """Start a new episode in environment ``i``, then sense it.
 
     Order: moving obstacles first, then a start clear of them, then a goal at least
     ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
     candidates were prepared by :class:`BatchSim`), so every episode can be solved.
     """
     n_disc = disc_pos.shape[1]
-    for k in prange(rows.shape[0]):
-        i = rows[k]
+    for m in range(n_disc):
+        r = disc_radius[m]
+        sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
+        disc_speed[i, m] = sp
+        if disc_kind[m] == PATROL:
+            k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
+            k2 = (k + 1) % disc_wp_count[m]
+            f = _uniform(rng, i)
+            disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
+            disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
+            disc_wp_idx[i, m] = k2
+            disc_vel[i, m, 0] = 0.0
+            disc_vel[i, m, 1] = 0.0
+        else:
+            px, py = disc_cands[0, 0], disc_cands[0, 1]
+            for _ in range(100):
+                px, py = _sample_point(disc_cands, rng, i, res)
+                if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
+                    break
+            disc_pos[i, m, 0] = px
+            disc_pos[i, m, 1] = py
+            ang = _TWO_PI * _uniform(rng, i)
+            disc_vel[i, m, 0] = sp * math.cos(ang)
+            disc_vel[i, m, 1] = sp * math.sin(ang)
+        if disc_appear_lo[m] >= 0:
+            span = disc_appear_hi[m] - disc_appear_lo[m] + 1
+            disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
+            disc_active[i, m] = False
+        else:
+            disc_appear[i, m] = -1
+            disc_active[i, m] = True
+
+    # Start: clear of the static map (by construction) and of every present disc.
+    sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
+    for _ in range(1000):
+        sx, sy = _sample_point(start_cands, rng, i, res)
+        ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
         for m in range(n_disc):
-            r = disc_radius[m]
-            sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
-            disc_speed[i, m] = sp
-            if disc_kind[m] == PATROL:
-                k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
-                k2 = (k + 1) % disc_wp_count[m]
-                f = _uniform(rng, i)
-                disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
-                disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
-                disc_wp_idx[i, m] = k2
-                disc_vel[i, m, 0] = 0.0
-                disc_vel[i, m, 1] = 0.0
-            else:
-                px, py = disc_cands[0, 0], disc_cands[0, 1]
-                for _ in range(100):
-                    px, py = _sample_point(disc_cands, rng, i, res)
-                    if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
-                        break
+            if disc_active[i, m]:
+                gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
+                if gap < disc_radius[m] + spawn_clearance + 0.2:
+                    ok = False
+        if ok:
+            break
+    gx, gy = sx, sy
+    best = -1.0
+    for _ in range(1000):
+        cx, cy = _sample_point(goal_cands, rng, i, res)
+        if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
+            continue
+        dd = math.hypot(cx - sx, cy - sy)
+        if dd > best:
+            best = dd
+            gx, gy = cx, cy
+        if dd >= min_goal_dist:
+            break
+    goal[i, 0] = gx
+    goal[i, 1] = gy
+    pose[i, 0] = sx
+    pose[i, 1] = sy
+    pose[i, 2] = _TWO_PI * _uniform(rng, i) - math.pi
+    vel[i, 0] = 0.0
+    vel[i, 1] = 0.0
+    steps[i] = 0
+    path_len[i] = 0.0
+    # Appearing material never lands on the goal (the episode must stay solvable).
+    for m in range(n_disc):
+        if disc_appear[i, m] >= 0:
+            for _ in range(100):
+                gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
+                if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
+                    break
+                px, py = _sample_point(disc_cands, rng, i, res)
                 disc_pos[i, m, 0] = px
                 disc_pos[i, m, 1] = py
-                ang = _TWO_PI * _uniform(rng, i)
-                disc_vel[i, m, 0] = sp * math.cos(ang)
-                disc_vel[i, m, 1] = sp * math.sin(ang)
-            if disc_appear_lo[m] >= 0:
-                span = disc_appear_hi[m] - disc_appear_lo[m] + 1
-                disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
-                disc_active[i, m] = False
-            else:
-                disc_appear[i, m] = -1
-                disc_active[i, m] = True
 
-        # Start: clear of the static map (by construction) and of every present disc.
-        sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
-        for _ in range(1000):
-            sx, sy = _sample_point(start_cands, rng, i, res)
-            ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
-            for m in range(n_disc):
-                if disc_active[i, m]:
-                    gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
-                    if gap < disc_radius[m] + spawn_clearance + 0.2:
-                        ok = False
-            if ok:
-                break
-        gx, gy = sx, sy
-        best = -1.0
-        for _ in range(1000):
-            cx, cy = _sample_point(goal_cands, rng, i, res)
-            if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
-                continue
-            dd = math.hypot(cx - sx, cy - sy)
-            if dd > best:
-                best = dd
-                gx, gy = cx, cy
-            if dd >= min_goal_dist:
-                break
-        goal[i, 0] = gx
-        goal[i, 1] = gy
-        pose[i, 0] = sx
-        pose[i, 1] = sy
-        pose[i, 2] = _TWO_PI * _uniform(rng, i) - math.pi
-        vel[i, 0] = 0.0
-        vel[i, 1] = 0.0
-        steps[i] = 0
-        path_len[i] = 0.0
-        # Appearing material never lands on the goal (the episode must stay solvable).
-        for m in range(n_disc):
-            if disc_appear[i, m] >= 0:
-                for _ in range(100):
-                    gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
-                    if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
-                        break
-                    px, py = _sample_point(disc_cands, rng, i, res)
-                    disc_pos[i, m, 0] = px
-                    disc_pos[i, m, 1] = py
+    _sense(
+        i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+        ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+        ranges, clearance, goal_dist, heading_err,
+    )  # fmt: skip
+    min_clear[i] = clearance[i]
 
-        _sense(
-            i, pose, goal, clear, march, ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
-            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
-            ranges, clearance, goal_dist, heading_err,
-        )  # fmt: skip
-        min_clear[i] = clearance[i]
+
+@njit(cache=True, parallel=True)
+def reset_kernel(rows, *args):
+    """:func:`_reset_env` for environments ``rows`` (indices), in parallel."""
+    for k in prange(rows.shape[0]):
+        _reset_env(rows[k], *args)
+
+
+@njit(cache=True)
+def reset_kernel_serial(rows, *args):
+    """:func:`_reset_env` for environments ``rows`` (indices), on this thread."""
+    for k in range(rows.shape[0]):
+        _reset_env(rows[k], *args)
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def scan_kernel(
-    xs, ys, thetas, march, ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max,
-    work, act, out,
+    xs, ys, thetas, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+    ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max, work, act, out,
 ):  # fmt: skip
     """Noise-free scans from arbitrary poses against the static map and fixed discs (for tests,
-    planners and rendering). ``work`` is ``(len(xs), 4, beams)`` scratch, ``act`` ``(len(xs),
+    planners and rendering). ``work`` is ``(len(xs), 6, beams)`` scratch, ``act`` ``(len(xs),
     beams)``."""
     for i in prange(xs.shape[0]):
-        ct = math.cos(thetas[i])
-        st = math.sin(thetas[i])
+        _cast_map(
+            march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+            xs[i], ys[i], thetas[i], beam_cos, beam_sin, False, range_max, work[i], act[i],
+        )  # fmt: skip
         bc = work[i, 0]
         bs = work[i, 1]
-        for b in range(beam_cos.shape[0]):
-            bc[b] = ct * beam_cos[b] - st * beam_sin[b]
-            bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-        t = out[i]
-        _cast_static(
-            march, ox, oy, res, inv_res, xs[i], ys[i], bc, bs, range_max, t, work[i, 3], act[i]
-        )
+        t = work[i, 2]
         for m in range(disc_xy.shape[0]):
             _cast_disc_beams(xs[i], ys[i], bc, bs, disc_xy[m, 0], disc_xy[m, 1], disc_r[m], t)
+        for b in range(beam_cos.shape[0]):
+            out[i, b] = t[b]
