@@ -247,6 +247,19 @@ def test_auto_takes_edges_on_shipped_maps_and_march_on_a_speckled_one():
         BatchSim(world, 1, seed=0, lidar_method="raytrace")
 
 
+def test_approximate_bearing_error_is_within_its_bound():
+    from deconav.sim.kernels import _ATAN_ERR, _atan2_approx
+
+    rng = np.random.default_rng(4)
+    ang = np.r_[rng.uniform(-math.pi, math.pi, 5000), np.arange(-4, 5) * math.pi / 4]
+    r = np.r_[rng.uniform(1e-3, 10.0, 5000), np.ones(9)]
+    got = np.array(
+        [_atan2_approx(q * math.sin(a), q * math.cos(a)) for a, q in zip(ang, r, strict=True)]
+    )
+    err = np.abs((got - ang + math.pi) % (2 * math.pi) - math.pi)
+    assert err.max() < 0.8 * _ATAN_ERR
+
+
 def test_boundary_edges_of_hand_made_grids():
     from deconav.sim.edges import boundary_edges
 
@@ -301,14 +314,15 @@ def test_every_edge_in_range_of_a_point_is_in_its_tile_list():
 
 @pytest.mark.parametrize("name", ["env2-static", "floor20-static"])
 def test_dense_batchsim_scans_equal_testing_every_edge_against_every_beam(name):
-    """From 64 beams on, each edge is tested only against the beams in its angular window; the
-    ranges must be what testing every beam gives (``scan``)."""
+    """The simulator tests each edge only against the beams in its angular window (from
+    approximate bearings, with slack); the ranges must be what testing every beam gives
+    (``scan``)."""
     import dataclasses
 
     from deconav.envs.scenario import load_scenario
 
     sc = load_scenario(name)
-    for beams in (64, 360, 1000):
+    for beams in (7, 24, 64, 360, 2000):
         lidar = dataclasses.replace(sc.world.lidar, beams=beams, range_min=0.0)
         world = dataclasses.replace(sc.world, lidar=lidar)
         sim = BatchSim(world, 200, seed=1)

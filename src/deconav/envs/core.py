@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from deconav.envs.reward import RewardConfig, base_reward, potential_terms, reward_config
+from deconav.envs.observe import observe, step_rewards
+from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
@@ -154,6 +155,7 @@ class NavCore:
             )
             self.geodesic_maps = np.zeros((n, *self.geodesic.shape), dtype=np.float32)
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
+        self._every = np.arange(n)
         self.prev_cmd = np.zeros((n, 2))
         self.phi = np.zeros((n, 3))  # potentials of the current state, by term
         self.ep_return = np.zeros(n)
@@ -180,26 +182,26 @@ class NavCore:
 
     # -- observations --------------------------------------------------------------------------
 
-    def _frame(self, rows: np.ndarray | slice) -> np.ndarray:
-        sim = self.sim
-        lid = self.world.lidar
-        if self.config.lidar_scale == "log":
-            lo, hi = lid.range_min, lid.range_max
-            lidar = np.log(sim.ranges[rows] / np.float32(lo)) * np.float32(1.0 / math.log(hi / lo))
+    def _observe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The current frame ``(len(rows), frame_dim)`` and potentials ``(len(rows), 3)``."""
+        sim, cfg, lid, r = self.sim, self.config, self.world.lidar, self.config.reward
+        frame = np.empty((len(rows), self.frame_dim), dtype=np.float32)
+        phi = np.empty((len(rows), 3))
+        if self._reward_geodesic:
+            dist, by_row = self.goal_distance_for_reward(rows), True
         else:
-            lidar = sim.ranges[rows] * np.float32(1.0 / lid.range_max)
-        parts = [
-            lidar,
-            np.minimum(sim.goal_dist[rows] / self.goal_scale, 1.0)[:, None],
-            (sim.heading_err[rows] / math.pi)[:, None],
-            (sim.vel[rows] / (self.v_max, self.w_max)),
-            np.clip(self.prev_cmd[rows] / (self.v_max, self.w_max), -1.0, 1.0),
-        ]
-        if self.config.path_hint:
-            parts.append((self.path_heading(rows) / math.pi)[:, None])
-        if self.config.obstacle_tracks:
-            parts.append(self.obstacle_tracks(rows))
-        return np.concatenate(parts, axis=1, dtype=np.float32)
+            dist, by_row = sim.goal_dist, False
+        observe(
+            rows, sim.ranges, sim.goal_dist, sim.heading_err, sim.vel, self.prev_cmd,
+            sim.clearance, dist, by_row, cfg.lidar_scale == "log", lid.range_min, lid.range_max,
+            self.goal_scale, self.v_max, self.w_max, r.shaping, r.c_progress, r.c_heading,
+            r.c_clearance, r.heading_deadband, r.clearance_window, frame, phi,
+        )  # fmt: skip
+        if cfg.path_hint:
+            frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
+        if cfg.obstacle_tracks:
+            frame[:, self.track_offset :] = self.obstacle_tracks(rows)
+        return frame, phi
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
         """Angle from the heading to the downhill direction of the geodesic distance."""
@@ -249,14 +251,15 @@ class NavCore:
         np.clip(out, -1.0, 1.0, out=out)
         return out.reshape(n, -1)
 
-    def _push_frame(self) -> None:
+    def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
+        """``(Phi_r, Phi_g, Phi_d)`` of the current state of ``rows``, ``(len(rows), 3)``."""
+        return self._observe(self._every[rows])[1]
+
+    def _push_frame(self, frame: np.ndarray) -> None:
         f = self.frame_dim
         if self.config.frame_stack > 1:
             self.obs[:, :-f] = self.obs[:, f:]
-        self.obs[:, -f:] = self._frame(slice(None))
-
-    def _fill_frames(self, rows: np.ndarray) -> None:
-        self.obs[rows] = np.tile(self._frame(rows), self.config.frame_stack)
+        self.obs[:, -f:] = frame
 
     # -- episodes ------------------------------------------------------------------------------
 
@@ -270,8 +273,8 @@ class NavCore:
                 self.geodesic_maps[i] = self.geodesic.compute(*self.sim.goal[i])
         self.ep_return[rows] = 0.0
         self.ep_length[rows] = 0
-        self.phi[rows] = self._potentials(rows)
-        self._fill_frames(rows)
+        frame, self.phi[rows] = self._observe(rows)
+        self.obs[rows] = np.tile(frame, self.config.frame_stack)
 
     def goal_distance_for_reward(self, rows: np.ndarray | slice) -> np.ndarray:
         """The distance in the progress potential: straight-line, or geodesic if configured."""
@@ -283,16 +286,6 @@ class NavCore:
             self.geodesic_maps, which, s.pose[rows, 0], s.pose[rows, 1]
         ).astype(np.float64)
 
-    def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
-        s = self.sim
-        terms = potential_terms(
-            self.config.reward,
-            self.goal_distance_for_reward(rows),
-            s.heading_err[rows],
-            s.clearance[rows],
-        )
-        return np.stack(terms, axis=-1)
-
     def step(self, actions: Any) -> dict[str, np.ndarray]:
         """Advance all environments (no reset). Returns reward, terminated, truncated, terms."""
         cmd = self.commands(actions)
@@ -300,25 +293,20 @@ class NavCore:
         sim.step(cmd)
         self.prev_cmd[:] = cmd
         cfg = self.config.reward
-        terminated = sim.collided | sim.reached
-        truncated = sim.truncated
-        base = base_reward(cfg, sim.reached, sim.collided)
-        phi_next = self._potentials(slice(None))
-        if cfg.terminal_potential_zero:
-            phi_next[terminated] = 0.0
-        shaping = cfg.gamma * phi_next - self.phi
-        self.phi = phi_next
-        reward = base + shaping.sum(axis=1)
-        self.ep_return += reward
-        self.ep_length += 1
-        self._push_frame()
-        outcome = np.where(
-            sim.collided, COLLISION, np.where(sim.reached, SUCCESS, np.where(truncated, TIMEOUT, 0))
-        )
+        frame, phi_next = self._observe(self._every)
+        n = self.num_envs
+        reward, base, shaping = np.empty(n), np.empty(n), np.empty((n, 3))
+        outcome, terminated = np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)
+        step_rewards(
+            sim.collided, sim.reached, sim.truncated, self.phi, phi_next, cfg.gamma,
+            cfg.terminal_potential_zero, cfg.goal_reward, cfg.collision_penalty, cfg.step_penalty,
+            reward, base, shaping, outcome, terminated, self.ep_return, self.ep_length,
+        )  # fmt: skip
+        self._push_frame(frame)
         return {
             "reward": reward,
-            "terminated": terminated.copy(),
-            "truncated": truncated.copy(),
+            "terminated": terminated,
+            "truncated": sim.truncated.copy(),
             "reward_base": base,
             "reward_progress": shaping[:, 0],
             "reward_heading": shaping[:, 1],

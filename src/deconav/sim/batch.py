@@ -222,11 +222,8 @@ class BatchSim:
             self.disc_speed_lo, self.disc_speed_hi, self.disc_appear_lo, self.disc_appear_hi,
             self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
             self.ranges, self.clearance, self.goal_dist, self.heading_err,
+            self.collided, self.reached, self.truncated,
         )  # fmt: skip
-        rows = slice(None) if mask is None else mask
-        self.collided[rows] = False
-        self.reached[rows] = False
-        self.truncated[rows] = False
 
     def step(self, cmd: np.ndarray) -> None:
         """Apply ``cmd[i] = (v, w)`` (m/s, rad/s; clipped to the robot's limits) for one period.

@@ -173,6 +173,31 @@ def _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
         t[b] = 0.5 * (lo + hi) * res
 
 
+# Largest error of :func:`_atan2_approx` (rad), with margin: 0.0038 measured.
+_ATAN_ERR = 0.005
+
+
+@njit(cache=True, inline="always")
+def _atan2_approx(y, x):
+    """atan2 within ``_ATAN_ERR``: a rational fit of atan on [0, 1], reflected to the octant.
+
+    About 3x cheaper than ``math.atan2``; used only to choose which beams to test exactly.
+    """
+    ax = abs(x)
+    ay = abs(y)
+    if ax >= ay:
+        if ax == 0.0:
+            return 0.0
+        z = ay / ax
+        a = z * (0.25 * math.pi + 0.273 * (1.0 - z))
+    else:
+        z = ax / ay
+        a = 0.5 * math.pi - z * (0.25 * math.pi + 0.273 * (1.0 - z))
+    if x < 0.0:
+        a = math.pi - a
+    return -a if y < 0.0 else a
+
+
 @njit(cache=True, inline="always")
 def _cast_edges(
     edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
@@ -183,12 +208,13 @@ def _cast_edges(
     the direction component is 0). Writes metres into ``t``, ``rmax`` for a miss.
 
     ``windowed`` says the beams are evenly spaced, beam b at ``th + 2 pi b / B``: then each edge
-    is tested only against the beams in its angular window (two atan2 per edge, worth it for
-    many beams). Otherwise every beam is tested, in branch-free arithmetic that compiles to
-    vector code.
+    is tested only against the beams in its angular window, found from two approximate bearings
+    with a beam of slack each side (a few beams per edge at 24, instead of all of them).
+    Otherwise every beam is tested, in branch-free arithmetic that compiles to vector code.
     """
     n_beams = bc.shape[0]
     spacing = _TWO_PI / n_beams
+    slack = 1 + int(_ATAN_ERR / spacing)  # beams each side, so that rounding drops no hit
     for b in range(n_beams):
         t[b] = rmax
     cols = int(tile_geom[3])
@@ -212,29 +238,40 @@ def _cast_edges(
         if gap * side < 0.0 or abs(gap) > rmax or lo - along > rmax or along - hi > rmax:
             continue  # seen from its occupied side, or out of range
         if not windowed:
-            for b in range(n_beams):
-                tb = gap * inv[b]
-                h = along + tb * dirs[b]
-                hit = (side * inv[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
-                t[b] = tb if hit else t[b]
+            # One loop per axis: with the arrays fixed, it compiles to vector code.
+            if edge_axis[e] == 0:
+                for b in range(n_beams):
+                    tb = gap * ic[b]
+                    h = along + tb * bs[b]
+                    hit = (side * ic[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
+                    t[b] = tb if hit else t[b]
+            else:
+                for b in range(n_beams):
+                    tb = gap * is_[b]
+                    h = along + tb * bc[b]
+                    hit = (side * is_[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
+                    t[b] = tb if hit else t[b]
             continue
         # Evenly spaced beams: only those between the bearings of the two ends can hit.
         if edge_axis[e] == 0:
-            a0 = math.atan2(lo - y, gap)
-            a1 = math.atan2(hi - y, gap)
+            a0 = _atan2_approx(lo - y, gap)
+            a1 = _atan2_approx(hi - y, gap)
         else:
-            a0 = math.atan2(gap, lo - x)
-            a1 = math.atan2(gap, hi - x)
+            a0 = _atan2_approx(gap, lo - x)
+            a1 = _atan2_approx(gap, hi - x)
         span = _wrap(a1 - a0)
         first = a0 if span >= 0.0 else a1
-        k0 = int(math.floor(_wrap(first - th) / spacing)) - 1  # a beam of slack each side
-        count = min(int(math.ceil(abs(span) / spacing)) + 3, n_beams)
-        for j in range(count):
-            b = (k0 + j) % n_beams  # numba follows Python: never negative
+        b = int(math.floor(_wrap(first - th) / spacing)) - slack
+        b = b % n_beams  # once per edge; numba follows Python: never negative
+        count = min(int(math.ceil(abs(span) / spacing)) + 2 * slack + 1, n_beams)
+        for _ in range(count):
             tb = gap * inv[b]
             h = along + tb * dirs[b]
             if side * inv[b] > 0.0 and tb >= 0.0 and h >= lo and h <= hi and tb < t[b]:
                 t[b] = tb
+            b += 1
+            if b == n_beams:
+                b = 0
 
 
 @njit(cache=True, inline="always")
@@ -593,7 +630,7 @@ def _reset_env(
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_speed_lo, disc_speed_hi,
     disc_appear_lo, disc_appear_hi,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
-    ranges, clearance, goal_dist, heading_err,
+    ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
 ):  # fmt: skip
     """Start a new episode in environment ``i``, then sense it.
 
@@ -685,6 +722,9 @@ def _reset_env(
         ranges, clearance, goal_dist, heading_err,
     )  # fmt: skip
     min_clear[i] = clearance[i]
+    collided[i] = False
+    reached[i] = False
+    truncated[i] = False
 
 
 @njit(cache=True, parallel=True)
