@@ -213,3 +213,53 @@ def test_obstacle_tracks_reach_the_policy_and_static_scenes_give_zeros():
         check_env(env, skip_render_check=True)
     with pytest.raises(Exception, match="obstacle_tracks"):
         DecoNavEnv("env1-static", obstacle_tracks=-1)
+
+
+@pytest.mark.parametrize("reward", [{}, {"gamma": 0.99, "terminal_potential_zero": True}])
+def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
+    """NavCore computes frames, potentials and rewards in compiled passes; here they are
+    recomputed from the simulator's state with the formulas of deconav.envs.reward."""
+    from deconav.envs.core import NavCore
+    from deconav.envs.reward import base_reward, potential_terms
+
+    core = NavCore("env2-dynamic", 32, seed=3, reward=reward, frame_stack=2)
+    core.reset()
+    cfg, sim, f = core.config.reward, core.sim, core.frame_dim
+    lid = core.world.lidar
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(60):
+        phi = core.phi.copy()
+        actions = rng.integers(0, 15, 32)
+        out = core.step(actions)
+        cmd = core.action_table[actions]
+        frame = np.c_[
+            sim.ranges / lid.range_max,
+            np.minimum(sim.goal_dist / core.goal_scale, 1.0),
+            sim.heading_err / math.pi,
+            sim.vel / (core.v_max, core.w_max),
+            np.clip(cmd / (core.v_max, core.w_max), -1, 1),
+        ]
+        np.testing.assert_allclose(core.obs[:, -f:], frame, rtol=1e-6, atol=1e-7)
+        nxt = np.stack(potential_terms(cfg, sim.goal_dist, sim.heading_err, sim.clearance), -1)
+        terminated = sim.collided | sim.reached
+        if cfg.terminal_potential_zero:
+            nxt[terminated] = 0.0
+        shaping = cfg.gamma * nxt - phi
+        base = base_reward(cfg, sim.reached, sim.collided)
+        np.testing.assert_allclose(out["reward_base"], base)
+        np.testing.assert_allclose(np.c_[out["reward_progress"], out["reward_heading"],
+                                         out["reward_clearance"]], shaping, atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(out["reward"], base + shaping.sum(axis=1), atol=1e-12)
+        assert np.array_equal(out["terminated"], terminated)
+        np.testing.assert_allclose(core.phi, nxt, atol=1e-12)
+        done = out["terminated"] | out["truncated"]
+        ended += int(done.sum())
+        if done.any():
+            core.reset(done)
+            fresh = np.stack(
+                potential_terms(cfg, sim.goal_dist, sim.heading_err, sim.clearance), -1
+            )
+            np.testing.assert_allclose(core.phi[done], fresh[done], atol=1e-12)
+            assert np.array_equal(core.obs[done][:, :f], core.obs[done][:, f:])  # both frames
+    assert ended > 0  # resets were exercised
