@@ -458,3 +458,23 @@ def test_reached_and_truncated():
     assert sim.truncated.tolist() == [False, False, True]
     assert sim.steps.tolist() == [5, 0, 5]
     assert not sim.reached[1]
+
+
+def test_flags_on_the_thread_pool_equal_the_calling_thread():
+    """Batches of 16 or more run on numba's pool, smaller ones on the calling thread: the same
+    episodes must give the same states and flags either way, timeouts included."""
+    big, small = open_sim(32, max_steps=7), open_sim(4, max_steps=7)
+    big.seed(list(range(100, 132)))
+    small.seed(list(range(100, 104)))
+    big.reset()
+    small.reset()
+    rng = np.random.default_rng(1)
+    saw_timeout = False
+    for _ in range(9):
+        cmd = np.c_[rng.uniform(0, 0.22, 32), rng.uniform(-1, 1, 32)]
+        big.step(cmd)
+        small.step(cmd[:4])
+        for name in ("pose", "ranges", "collided", "reached", "truncated", "steps"):
+            np.testing.assert_array_equal(getattr(big, name)[:4], getattr(small, name), name)
+        saw_timeout |= bool(big.truncated.any())
+    assert saw_timeout

@@ -509,21 +509,20 @@ def _sample_point(cands, rng, i, res):
 # Batch kernels
 
 
-@njit(cache=True, fastmath=_FAST, inline="always")
-def _step_env(i, args):
+@njit(cache=True, fastmath=_FAST)
+def _step_env(
+    i, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
+    disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
+    disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
+    beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
+    ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
+):  # fmt: skip
     """Advance environment ``i`` by one control period and sense its new state.
 
     ``cmd[i] = (v, w)`` in m/s and rad/s, already validated; it is clipped to the limits here.
     """
-    (
-        cmd, pose, vel, goal, steps, rng, path_len, min_clear,
-        clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
-        v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
-        disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
-        disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
-        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
-        ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
-    ) = args  # fmt: skip
     n_disc = disc_pos.shape[1]
     # Velocity command, clipped to limits and optional acceleration limits.
     v = min(max(cmd[i, 0], 0.0), v_max)
@@ -611,35 +610,34 @@ def _step_env(i, args):
 def step_kernel(*args):
     """:func:`_step_env` for every environment, in parallel."""
     for i in prange(args[0].shape[0]):
-        _step_env(i, args)
+        _step_env(i, *args)
 
 
 @njit(cache=True, fastmath=_FAST)
 def step_kernel_serial(*args):
     """:func:`_step_env` for every environment, on this thread."""
     for i in range(args[0].shape[0]):
-        _step_env(i, args)
+        _step_env(i, *args)
 
 
-@njit(cache=True, inline="always")
-def _reset_env(i, args):
+@njit(cache=True)
+def _reset_env(
+    i, pose, vel, goal, steps, rng, path_len, min_clear,
+    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
+    collision_radius,
+    disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
+    disc_kind, disc_radius, disc_wp, disc_wp_count, disc_speed_lo, disc_speed_hi,
+    disc_appear_lo, disc_appear_hi,
+    beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
+    ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
+):  # fmt: skip
     """Start a new episode in environment ``i``, then sense it.
 
     Order: moving obstacles first, then a start clear of them, then a goal at least
     ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
     candidates were prepared by :class:`BatchSim`), so every episode can be solved.
     """
-    (
-        pose, vel, goal, steps, rng, path_len, min_clear,
-        clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
-        start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
-        collision_radius,
-        disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
-        disc_kind, disc_radius, disc_wp, disc_wp_count, disc_speed_lo, disc_speed_hi,
-        disc_appear_lo, disc_appear_hi,
-        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
-        ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
-    ) = args  # fmt: skip
     n_disc = disc_pos.shape[1]
     for m in range(n_disc):
         r = disc_radius[m]
@@ -733,14 +731,14 @@ def _reset_env(i, args):
 def reset_kernel(rows, *args):
     """:func:`_reset_env` for environments ``rows`` (indices), in parallel."""
     for k in prange(rows.shape[0]):
-        _reset_env(rows[k], args)
+        _reset_env(rows[k], *args)
 
 
 @njit(cache=True)
 def reset_kernel_serial(rows, *args):
     """:func:`_reset_env` for environments ``rows`` (indices), on this thread."""
     for k in range(rows.shape[0]):
-        _reset_env(rows[k], args)
+        _reset_env(rows[k], *args)
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
