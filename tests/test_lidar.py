@@ -247,6 +247,22 @@ def test_auto_takes_edges_on_shipped_maps_and_march_on_a_speckled_one():
         BatchSim(world, 1, seed=0, lidar_method="raytrace")
 
 
+@pytest.mark.parametrize("method", ["edges", "march"])
+def test_batchsim_scan_uses_its_own_maps_and_equals_module_scan(method):
+    """:meth:`BatchSim.scan` reuses the maps the simulator built (no rebuild per call); it must
+    give exactly what the module-level :func:`scan` builds from scratch, discs included."""
+    from deconav.envs.scenario import load_scenario
+
+    world = load_scenario("env2-static").world
+    sim = BatchSim(world, 1, seed=0, lidar_method=method)
+    rng = np.random.default_rng(3)
+    xs, ys, ths = rng.uniform(-2, 2, 50), rng.uniform(-2, 2, 50), rng.uniform(-3, 3, 50)
+    discs = np.array([[0.5, 0.5, 0.2], [-1.0, 0.3, 0.15]])
+    np.testing.assert_array_equal(
+        sim.scan(xs, ys, ths, discs), scan(world, xs, ys, ths, discs, lidar_method=method)
+    )
+
+
 def test_approximate_bearing_error_is_within_its_bound():
     from deconav.sim.kernels import _ATAN_ERR, _atan2_approx
 

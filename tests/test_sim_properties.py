@@ -461,20 +461,26 @@ def test_reached_and_truncated():
 
 
 def test_flags_on_the_thread_pool_equal_the_calling_thread():
-    """Batches of 16 or more run on numba's pool, smaller ones on the calling thread: the same
-    episodes must give the same states and flags either way, timeouts included."""
-    big, small = open_sim(32, max_steps=7), open_sim(4, max_steps=7)
-    big.seed(list(range(100, 132)))
-    small.seed(list(range(100, 104)))
-    big.reset()
-    small.reset()
+    """Batches of 16 or more run on numba's pool, split into ranges of environments (37 does not
+    divide evenly), smaller ones on the calling thread: the same episodes must give the same
+    states and flags either way, timeouts and partial resets included."""
+    pooled, serial = open_sim(37, max_steps=7), open_sim(37, max_steps=7)
+    serial._serial = True  # force the calling-thread drivers for the whole batch
+    for sim in (pooled, serial):
+        sim.seed(list(range(100, 137)))
+        sim.reset()
     rng = np.random.default_rng(1)
     saw_timeout = False
-    for _ in range(9):
-        cmd = np.c_[rng.uniform(0, 0.22, 32), rng.uniform(-1, 1, 32)]
-        big.step(cmd)
-        small.step(cmd[:4])
-        for name in ("pose", "ranges", "collided", "reached", "truncated", "steps"):
-            np.testing.assert_array_equal(getattr(big, name)[:4], getattr(small, name), name)
-        saw_timeout |= bool(big.truncated.any())
+    for k in range(12):
+        cmd = np.c_[rng.uniform(0, 0.22, 37), rng.uniform(-1, 1, 37)]
+        pooled.step(cmd)
+        serial.step(cmd)
+        for name in ("pose", "ranges", "collided", "reached", "truncated", "steps", "disc_pos"):
+            np.testing.assert_array_equal(getattr(pooled, name), getattr(serial, name), name)
+        saw_timeout |= bool(pooled.truncated.any())
+        if k == 8:  # 20 rows: a partial reset on the pool against the same on this thread
+            mask = np.arange(37) % 2 == 0
+            mask[:2] = True
+            pooled.reset(mask)
+            serial.reset(mask)
     assert saw_timeout

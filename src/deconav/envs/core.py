@@ -15,15 +15,14 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from deconav.envs.observe import observe, step_rewards
+from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
 
-#: Outcome codes in ``info["outcome"]``.
-RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
+__all__ = ["COLLISION", "RUNNING", "SUCCESS", "TIMEOUT", "EnvConfig", "NavCore", "env_config"]
 
 
 @dataclass

@@ -11,8 +11,8 @@ import math
 
 from numba import njit
 
-# Outcome codes, as in deconav.envs.core.
-_SUCCESS, _COLLISION, _TIMEOUT = 1, 2, 3
+#: Outcome codes in ``info["outcome"]`` (re-exported by :mod:`deconav.envs.core`).
+RUNNING, SUCCESS, COLLISION, TIMEOUT = 0, 1, 2, 3
 
 
 @njit(cache=True)
@@ -65,13 +65,13 @@ def step_rewards(
         terminated[i] = term
         if collided[i]:
             b = collision_penalty
-            outcome[i] = _COLLISION
+            outcome[i] = COLLISION
         elif reached[i]:
             b = goal_reward
-            outcome[i] = _SUCCESS
+            outcome[i] = SUCCESS
         else:
             b = step_penalty
-            outcome[i] = _TIMEOUT if truncated[i] else 0
+            outcome[i] = TIMEOUT if truncated[i] else RUNNING
         base[i] = b
         total = 0.0
         for j in range(3):

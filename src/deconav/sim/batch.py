@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -45,6 +46,12 @@ def _lidar_maps(
     if len(edges) == 0 or (method == "auto" and index.mean_per_tile > MAX_EDGES_PER_TILE):
         index = EdgeIndex.empty()
     return march, index
+
+
+def _chunks(n: int) -> int:
+    """How many ranges a batch of ``n`` is split into on the thread pool: a few per thread, so
+    that one slow range (long scans) does not leave the other threads idle."""
+    return max(1, min(n, 4 * numba.get_num_threads()))
 
 
 def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -212,7 +219,7 @@ class BatchSim:
         # A few resets (the usual autoreset) are cheaper on this thread than on the pool.
         serial = len(rows) < 16 or self._serial
         reset = kernels.reset_kernel_serial if serial else kernels.reset_kernel
-        reset(rows,
+        reset(1 if serial else _chunks(len(rows)), rows,
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
             self.start_cands, self.goal_cands, self.disc_cands,
@@ -235,7 +242,7 @@ class BatchSim:
         ox, oy = self.origin
         step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
         step(
-            np.ascontiguousarray(cmd, dtype=np.float64),
+            1 if self._serial else _chunks(len(self.pose)), np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
             r.v_max, r.w_max, self._dv, self._dw, ep.dt, r.collision_radius, ep.goal_tolerance,
@@ -268,7 +275,11 @@ class BatchSim:
             discs: optional ``(M, 3)`` array of ``(x, y, radius)`` fixed discs to include.
             beam_offsets: beam angles relative to theta; defaults to the scenario's lidar.
         """
-        return scan(self.world, x, y, theta, discs, beam_offsets, self.lidar_method)
+        offsets = self.world.lidar.offsets if beam_offsets is None else beam_offsets
+        return _scan(
+            self.origin, self.res, self.march_field, self.edge_index, self.world.lidar.range_max,
+            offsets, x, y, theta, discs,
+        )  # fmt: skip
 
 
 def scan(
@@ -283,19 +294,28 @@ def scan(
     """Noise-free lidar ranges of ``world`` from arbitrary poses; see :meth:`BatchSim.scan`
     (and :class:`BatchSim` for ``lidar_method``)."""
     grid = world.grid.framed()
+    march, e = _lidar_maps(grid, world.lidar.range_max, lidar_method)
+    offsets = world.lidar.offsets if beam_offsets is None else beam_offsets
+    return _scan(
+        grid.origin, float(grid.resolution), march, e, world.lidar.range_max, offsets,
+        x, y, theta, discs,
+    )  # fmt: skip
+
+
+def _scan(origin, res, march, e: EdgeIndex, range_max, offsets, x, y, theta, discs) -> np.ndarray:
+    """:func:`scan` with the lidar maps already built (a :class:`BatchSim` holds its own)."""
     xs = np.ascontiguousarray(np.atleast_1d(x), dtype=np.float64)
     ys = np.ascontiguousarray(np.atleast_1d(y), dtype=np.float64)
     ths = np.ascontiguousarray(np.atleast_1d(theta), dtype=np.float64)
-    offsets = world.lidar.offsets if beam_offsets is None else np.asarray(beam_offsets, float)
+    offsets = np.asarray(offsets, dtype=np.float64)
     d = np.zeros((0, 3)) if discs is None else np.asarray(discs, dtype=np.float64).reshape(-1, 3)
     out = np.zeros((xs.shape[0], offsets.shape[0]))
     work = np.zeros((xs.shape[0], 6, offsets.shape[0]))
     act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
-    march, e = _lidar_maps(grid, world.lidar.range_max, lidar_method)
     kernels.scan_kernel(
         xs, ys, ths, march, e.edges, e.axis, e.start, e.index, e.geometry,
-        grid.origin[0], grid.origin[1], float(grid.resolution),
-        1.0 / grid.resolution, np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
-        np.cos(offsets), np.sin(offsets), world.lidar.range_max, work, act, out,
+        origin[0], origin[1], res, 1.0 / res,
+        np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
+        np.cos(offsets), np.sin(offsets), range_max, work, act, out,
     )  # fmt: skip
     return out

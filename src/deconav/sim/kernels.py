@@ -510,8 +510,8 @@ def _sample_point(cands, rng, i, res):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _step_env(
-    i, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
+def _step_envs(
+    lo, hi, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
     clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
     v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
@@ -519,110 +519,121 @@ def _step_env(
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
     ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
 ):  # fmt: skip
-    """Advance environment ``i`` by one control period and sense its new state.
+    """Advance environments ``lo..hi-1`` by one control period and sense their new state.
 
     ``cmd[i] = (v, w)`` in m/s and rad/s, already validated; it is clipped to the limits here.
     """
-    n_disc = disc_pos.shape[1]
-    # Velocity command, clipped to limits and optional acceleration limits.
-    v = min(max(cmd[i, 0], 0.0), v_max)
-    w = min(max(cmd[i, 1], -w_max), w_max)
-    v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
-    w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
-    vel[i, 0] = v
-    vel[i, 1] = w
-    # Exact unicycle integration over the period (an arc, or a line when w = 0).
-    x = pose[i, 0]
-    y = pose[i, 1]
-    th = pose[i, 2]
-    if abs(w) > 1e-9:
-        th2 = th + w * dt
-        x += v / w * (math.sin(th2) - math.sin(th))
-        y -= v / w * (math.cos(th2) - math.cos(th))
-    else:
-        th2 = th
-        x += v * dt * math.cos(th)
-        y += v * dt * math.sin(th)
-    path_len[i] += v * dt  # arc length driven
-    pose[i, 0] = x
-    pose[i, 1] = y
-    pose[i, 2] = _wrap(th2)
-    steps[i] += 1
+    for i in range(lo, hi):
+        n_disc = disc_pos.shape[1]
+        # Velocity command, clipped to limits and optional acceleration limits.
+        v = min(max(cmd[i, 0], 0.0), v_max)
+        w = min(max(cmd[i, 1], -w_max), w_max)
+        v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
+        w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
+        vel[i, 0] = v
+        vel[i, 1] = w
+        # Exact unicycle integration over the period (an arc, or a line when w = 0).
+        x = pose[i, 0]
+        y = pose[i, 1]
+        th = pose[i, 2]
+        if abs(w) > 1e-9:
+            th2 = th + w * dt
+            x += v / w * (math.sin(th2) - math.sin(th))
+            y -= v / w * (math.cos(th2) - math.cos(th))
+        else:
+            th2 = th
+            x += v * dt * math.cos(th)
+            y += v * dt * math.sin(th)
+        path_len[i] += v * dt  # arc length driven
+        pose[i, 0] = x
+        pose[i, 1] = y
+        pose[i, 2] = _wrap(th2)
+        steps[i] += 1
 
-    # Moving and appearing obstacles.
-    for m in range(n_disc):
-        r = disc_radius[m]
-        if not disc_active[i, m]:
-            if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
-                # Material is not dropped onto the robot: wait until it has moved away.
-                if (
-                    math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1])
-                    > r + collision_radius + 0.3
-                ):
-                    disc_active[i, m] = True
-            continue
-        kind = disc_kind[m]
-        if kind == PATROL:
-            k = disc_wp_idx[i, m]
-            tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
-            ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
-            dist = math.hypot(tx, ty)
-            hop = disc_speed[i, m] * dt
-            if dist <= hop:
-                disc_pos[i, m, 0] = disc_wp[m, k, 0]
-                disc_pos[i, m, 1] = disc_wp[m, k, 1]
-                disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
-            elif dist > 0.0:
-                disc_pos[i, m, 0] += tx / dist * hop
-                disc_pos[i, m, 1] += ty / dist * hop
-                disc_vel[i, m, 0] = tx / dist * disc_speed[i, m]
-                disc_vel[i, m, 1] = ty / dist * disc_speed[i, m]
-        elif kind == BOUNCE or kind == WANDER:
-            if kind == WANDER:
-                vx = disc_vel[i, m, 0]
-                vy = disc_vel[i, m, 1]
-                ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
-                sp = disc_speed[i, m]
-                disc_vel[i, m, 0] = sp * math.cos(ang)
-                disc_vel[i, m, 1] = sp * math.sin(ang)
-            _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
+        # Moving and appearing obstacles.
+        for m in range(n_disc):
+            r = disc_radius[m]
+            if not disc_active[i, m]:
+                if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
+                    # Material is not dropped onto the robot: wait until it has moved away.
+                    if (
+                        math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1])
+                        > r + collision_radius + 0.3
+                    ):
+                        disc_active[i, m] = True
+                continue
+            kind = disc_kind[m]
+            if kind == PATROL:
+                k = disc_wp_idx[i, m]
+                tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
+                ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
+                dist = math.hypot(tx, ty)
+                hop = disc_speed[i, m] * dt
+                if dist <= hop:
+                    disc_pos[i, m, 0] = disc_wp[m, k, 0]
+                    disc_pos[i, m, 1] = disc_wp[m, k, 1]
+                    disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
+                elif dist > 0.0:
+                    disc_pos[i, m, 0] += tx / dist * hop
+                    disc_pos[i, m, 1] += ty / dist * hop
+                    disc_vel[i, m, 0] = tx / dist * disc_speed[i, m]
+                    disc_vel[i, m, 1] = ty / dist * disc_speed[i, m]
+            elif kind == BOUNCE or kind == WANDER:
+                if kind == WANDER:
+                    vx = disc_vel[i, m, 0]
+                    vy = disc_vel[i, m, 1]
+                    ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
+                    sp = disc_speed[i, m]
+                    disc_vel[i, m, 0] = sp * math.cos(ang)
+                    disc_vel[i, m, 1] = sp * math.sin(ang)
+                _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
-    _sense(
-        i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
-        ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
-        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
-        ranges, clearance, goal_dist, heading_err,
-    )  # fmt: skip
-    if clearance[i] < min_clear[i]:
-        min_clear[i] = clearance[i]
-    collided[i] = clearance[i] < collision_radius
-    reached[i] = (not collided[i]) and goal_dist[i] < goal_tol
-    truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
+        _sense(
+            i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+            ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+            ranges, clearance, goal_dist, heading_err,
+        )  # fmt: skip
+        if clearance[i] < min_clear[i]:
+            min_clear[i] = clearance[i]
+        collided[i] = clearance[i] < collision_radius
+        reached[i] = (not collided[i]) and goal_dist[i] < goal_tol
+        truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
 
 
-# The drivers below run a per-environment body over a batch, on numba's thread pool or on the
-# calling thread. Both exist because a parallel launch costs more than it saves for a few
-# environments (4x at N = 1), and switching the pool to one thread per call (set_num_threads)
-# costs as much again. Arguments are the body's, after ``i`` (or ``rows`` for reset).
+# The drivers below run a body over a batch, on numba's thread pool or on the calling thread.
+# Both exist because a parallel launch costs more than it saves for a few environments (4x at
+# N = 1), and switching the pool to one thread per call (set_num_threads) costs as much again.
+# The bodies take a range of environments, not one: a call with ~50 array arguments costs
+# reference counting on every array, which per environment cost 10-14 % at 24 beams (numba will
+# not inline a call of more than 30 arguments, and a tuple-argument inline lost flags on the
+# pool). The caller picks ``chunks``, a few per thread (numba.get_num_threads() inside a kernel
+# would stop it from being cached). Arguments are the body's, after the range.
+
+
+@njit(cache=True, inline="always")
+def _chunk_bounds(n, c, chunks):
+    return c * n // chunks, (c + 1) * n // chunks
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
-def step_kernel(*args):
-    """:func:`_step_env` for every environment, in parallel."""
-    for i in prange(args[0].shape[0]):
-        _step_env(i, *args)
+def step_kernel(chunks, *args):
+    """:func:`_step_envs` for every environment, in parallel, as ``chunks`` ranges."""
+    n = args[0].shape[0]
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(n, c, chunks)
+        _step_envs(lo, hi, *args)
 
 
 @njit(cache=True, fastmath=_FAST)
-def step_kernel_serial(*args):
-    """:func:`_step_env` for every environment, on this thread."""
-    for i in range(args[0].shape[0]):
-        _step_env(i, *args)
+def step_kernel_serial(chunks, *args):
+    """:func:`_step_envs` for every environment, on this thread (``chunks`` is ignored)."""
+    _step_envs(0, args[0].shape[0], *args)
 
 
 @njit(cache=True)
-def _reset_env(
-    i, pose, vel, goal, steps, rng, path_len, min_clear,
+def _reset_envs(
+    rows, lo, hi, pose, vel, goal, steps, rng, path_len, min_clear,
     clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
     start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
@@ -632,113 +643,118 @@ def _reset_env(
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, work, act,
     ranges, clearance, goal_dist, heading_err, collided, reached, truncated,
 ):  # fmt: skip
-    """Start a new episode in environment ``i``, then sense it.
+    """Start a new episode in environments ``rows[lo:hi]``, then sense them.
 
     Order: moving obstacles first, then a start clear of them, then a goal at least
     ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
     candidates were prepared by :class:`BatchSim`), so every episode can be solved.
     """
-    n_disc = disc_pos.shape[1]
-    for m in range(n_disc):
-        r = disc_radius[m]
-        sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
-        disc_speed[i, m] = sp
-        if disc_kind[m] == PATROL:
-            k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
-            k2 = (k + 1) % disc_wp_count[m]
-            f = _uniform(rng, i)
-            disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
-            disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
-            disc_wp_idx[i, m] = k2
-            disc_vel[i, m, 0] = 0.0
-            disc_vel[i, m, 1] = 0.0
-        else:
-            px, py = disc_cands[0, 0], disc_cands[0, 1]
-            for _ in range(100):
-                px, py = _sample_point(disc_cands, rng, i, res)
-                if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
-                    break
-            disc_pos[i, m, 0] = px
-            disc_pos[i, m, 1] = py
-            ang = _TWO_PI * _uniform(rng, i)
-            disc_vel[i, m, 0] = sp * math.cos(ang)
-            disc_vel[i, m, 1] = sp * math.sin(ang)
-        if disc_appear_lo[m] >= 0:
-            span = disc_appear_hi[m] - disc_appear_lo[m] + 1
-            disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
-            disc_active[i, m] = False
-        else:
-            disc_appear[i, m] = -1
-            disc_active[i, m] = True
-
-    # Start: clear of the static map (by construction) and of every present disc.
-    sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
-    for _ in range(1000):
-        sx, sy = _sample_point(start_cands, rng, i, res)
-        ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
+    for k in range(lo, hi):
+        i = rows[k]
+        n_disc = disc_pos.shape[1]
         for m in range(n_disc):
-            if disc_active[i, m]:
-                gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
-                if gap < disc_radius[m] + spawn_clearance + 0.2:
-                    ok = False
-        if ok:
-            break
-    gx, gy = sx, sy
-    best = -1.0
-    for _ in range(1000):
-        cx, cy = _sample_point(goal_cands, rng, i, res)
-        if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
-            continue
-        dd = math.hypot(cx - sx, cy - sy)
-        if dd > best:
-            best = dd
-            gx, gy = cx, cy
-        if dd >= min_goal_dist:
-            break
-    goal[i, 0] = gx
-    goal[i, 1] = gy
-    pose[i, 0] = sx
-    pose[i, 1] = sy
-    pose[i, 2] = _TWO_PI * _uniform(rng, i) - math.pi
-    vel[i, 0] = 0.0
-    vel[i, 1] = 0.0
-    steps[i] = 0
-    path_len[i] = 0.0
-    # Appearing material never lands on the goal (the episode must stay solvable).
-    for m in range(n_disc):
-        if disc_appear[i, m] >= 0:
-            for _ in range(100):
-                gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
-                if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
-                    break
-                px, py = _sample_point(disc_cands, rng, i, res)
+            r = disc_radius[m]
+            sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
+            disc_speed[i, m] = sp
+            if disc_kind[m] == PATROL:
+                k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
+                k2 = (k + 1) % disc_wp_count[m]
+                f = _uniform(rng, i)
+                disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
+                disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
+                disc_wp_idx[i, m] = k2
+                disc_vel[i, m, 0] = 0.0
+                disc_vel[i, m, 1] = 0.0
+            else:
+                px, py = disc_cands[0, 0], disc_cands[0, 1]
+                for _ in range(100):
+                    px, py = _sample_point(disc_cands, rng, i, res)
+                    if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
+                        break
                 disc_pos[i, m, 0] = px
                 disc_pos[i, m, 1] = py
+                ang = _TWO_PI * _uniform(rng, i)
+                disc_vel[i, m, 0] = sp * math.cos(ang)
+                disc_vel[i, m, 1] = sp * math.sin(ang)
+            if disc_appear_lo[m] >= 0:
+                span = disc_appear_hi[m] - disc_appear_lo[m] + 1
+                disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
+                disc_active[i, m] = False
+            else:
+                disc_appear[i, m] = -1
+                disc_active[i, m] = True
 
-    _sense(
-        i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
-        ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
-        beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
-        ranges, clearance, goal_dist, heading_err,
-    )  # fmt: skip
-    min_clear[i] = clearance[i]
-    collided[i] = False
-    reached[i] = False
-    truncated[i] = False
+        # Start: clear of the static map (by construction) and of every present disc.
+        sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
+        for _ in range(1000):
+            sx, sy = _sample_point(start_cands, rng, i, res)
+            ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
+            for m in range(n_disc):
+                if disc_active[i, m]:
+                    gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
+                    if gap < disc_radius[m] + spawn_clearance + 0.2:
+                        ok = False
+            if ok:
+                break
+        gx, gy = sx, sy
+        best = -1.0
+        for _ in range(1000):
+            cx, cy = _sample_point(goal_cands, rng, i, res)
+            if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
+                continue
+            dd = math.hypot(cx - sx, cy - sy)
+            if dd > best:
+                best = dd
+                gx, gy = cx, cy
+            if dd >= min_goal_dist:
+                break
+        goal[i, 0] = gx
+        goal[i, 1] = gy
+        pose[i, 0] = sx
+        pose[i, 1] = sy
+        pose[i, 2] = _TWO_PI * _uniform(rng, i) - math.pi
+        vel[i, 0] = 0.0
+        vel[i, 1] = 0.0
+        steps[i] = 0
+        path_len[i] = 0.0
+        # Appearing material never lands on the goal (the episode must stay solvable).
+        for m in range(n_disc):
+            if disc_appear[i, m] >= 0:
+                for _ in range(100):
+                    gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
+                    if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
+                        break
+                    px, py = _sample_point(disc_cands, rng, i, res)
+                    disc_pos[i, m, 0] = px
+                    disc_pos[i, m, 1] = py
+
+        _sense(
+            i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+            ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
+            ranges, clearance, goal_dist, heading_err,
+        )  # fmt: skip
+        min_clear[i] = clearance[i]
+        collided[i] = False
+        reached[i] = False
+        truncated[i] = False
 
 
 @njit(cache=True, parallel=True)
-def reset_kernel(rows, *args):
-    """:func:`_reset_env` for environments ``rows`` (indices), in parallel."""
-    for k in prange(rows.shape[0]):
-        _reset_env(rows[k], *args)
+def reset_kernel(chunks, rows, *args):
+    """:func:`_reset_envs` for environments ``rows`` (indices), in parallel, as ``chunks``
+    ranges."""
+    n = rows.shape[0]
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(n, c, chunks)
+        _reset_envs(rows, lo, hi, *args)
 
 
 @njit(cache=True)
-def reset_kernel_serial(rows, *args):
-    """:func:`_reset_env` for environments ``rows`` (indices), on this thread."""
-    for k in range(rows.shape[0]):
-        _reset_env(rows[k], *args)
+def reset_kernel_serial(chunks, rows, *args):
+    """:func:`_reset_envs` for environments ``rows`` (indices), on this thread (``chunks`` is
+    ignored)."""
+    _reset_envs(rows, 0, rows.shape[0], *args)
 
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
