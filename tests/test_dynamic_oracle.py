@@ -168,3 +168,59 @@ def test_predictive_margin_is_dropped_when_nothing_survives_with_it():
     plain, _, _ = _drive_predictive(0.0, 30)
     huge, _, _ = _drive_predictive(5.0, 30)
     assert huge == plain
+
+
+class _FixedPreference:
+    """A stand-in policy that always ranks the actions the same way, full speed ahead first."""
+
+    name = "fixed"
+
+    def __init__(self, core, favourite: int):
+        table = core.action_table
+        # Then by speed, then by how little it turns: a plausible, deterministic ranking.
+        self.scores = table[:, 0] * 10 - np.abs(table[:, 1])
+        self.scores[favourite] = 100.0
+
+    def reset(self, info):
+        pass
+
+    def action_scores(self, obs):
+        return self.scores
+
+
+def test_shield_vetoes_the_fatal_choice_and_leaves_safe_ones_alone():
+    """Head-on with a disc: the policy's favourite (full speed ahead) collides when driven alone
+    (see above). Shielded, the first choice is kept while the disc is far (nothing is vetoed on
+    the first step), vetoed later, and the episode does not end in a collision (this policy
+    never steers for the goal, so it may time out)."""
+    from deconav.envs.core import COLLISION
+    from deconav.planners.shield import ShieldedController
+
+    full_ahead = 2 * 5 + 2
+    core = _head_on_scene()
+    shield = ShieldedController(core, _FixedPreference(core, full_ahead))
+    shield.reset({})
+    assert shield.act(core.obs[0], {}) == full_ahead
+    assert shield.overrides == 0
+    actions = []
+
+    def act():
+        actions.append(shield.act(core.obs[0], {}))
+        return actions[-1]
+
+    assert _drive(core, act) != COLLISION
+    assert shield.overrides > 0
+    assert shield.overrides == sum(a != full_ahead for a in actions)
+    assert 0 < actions.count(full_ahead)  # the policy's choice is taken whenever it is safe
+
+
+def test_shield_needs_a_policy_and_its_options_are_checked(tmp_path):
+    from deconav.cli import main
+
+    model = "models/env1-static/ppo-s"
+    assert main(["eval", "env1-static", "goal-seeker", "--episodes", "1", "--shield"]) == 2
+    assert main(["eval", "env1-static", model, "--episodes", "1", "--shield-option", "x=1"]) == 2
+    out = tmp_path / "r.md"
+    args = ["eval", "env1-dynamic", model, "--episodes", "2", "--shield", "--report", str(out)]
+    assert main(args) == 0
+    assert "--shield" in out.read_text()

@@ -133,19 +133,52 @@ def _stem(scenario: str) -> str:
     return Path(scenario).stem if scenario.endswith((".yaml", ".yml")) else scenario
 
 
+def _shield_options(args: argparse.Namespace) -> dict | None:
+    """``--shield`` / ``--shield-option``: None (no shield) or the shield's keyword arguments."""
+    from deconav.agents.config import parse_overrides
+
+    if not args.shield and not args.shield_option:
+        return None
+    return parse_overrides(args.shield_option)
+
+
+def _shield_flags(args: argparse.Namespace) -> str:
+    if not args.shield and not args.shield_option:
+        return ""
+    return " --shield" + "".join(f" --shield-option {o}" for o in args.shield_option or [])
+
+
+def _add_shield_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--shield",
+        action="store_true",
+        help="veto a trained policy's actions that a 2 s space-time search around the map and "
+        "the tracked moving obstacles finds fatal (docs/training.md, Safety shield)",
+    )
+    parser.add_argument(
+        "--shield-option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="shield setting (implies --shield): horizon, beam, growth, margin",
+    )
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     import json
 
     from deconav.evaluation.evaluate import evaluate, format_summary
 
-    result = evaluate(args.scenario, args.controller, episodes=args.episodes, seed=args.seed)
+    shield = _shield_options(args)
+    result = evaluate(
+        args.scenario, args.controller, episodes=args.episodes, seed=args.seed, shield=shield
+    )
     summary = result.summary()
     if args.report:
         from deconav.evaluation.report import write_report
 
         command = (
             f"deconav eval {args.scenario} {args.controller} --episodes {args.episodes} "
-            f"--seed {args.seed} --report {args.report}"
+            f"--seed {args.seed}{_shield_flags(args)} --report {args.report}"
         )
         write_report(result, args.report, command)
     if args.json:
@@ -158,9 +191,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from deconav.evaluation.rollout import render_episode
 
-    result = render_episode(args.scenario, args.controller, args.out, seed=args.seed)
+    shield = _shield_options(args)
+    result = render_episode(args.scenario, args.controller, args.out, seed=args.seed, shield=shield)
+    who = args.controller + (" (shielded)" if shield is not None else "")
     print(
-        f"{args.out}: {args.controller} on {args.scenario} (seed {args.seed}): {result.outcome} "
+        f"{args.out}: {who} on {args.scenario} (seed {args.seed}): {result.outcome} "
         f"after {result.steps} steps, path {result.path_length:.2f} m, "
         f"return {result.episode_return:.1f}"
     )
@@ -252,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--report", metavar="FILE.md", help="also write a Markdown report")
+    _add_shield_arguments(e)
     e.set_defaults(func=_cmd_eval)
 
     r = sub.add_parser("render", help="draw one episode of a controller to a GIF or PNG")
@@ -262,6 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
     r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    _add_shield_arguments(r)
     r.set_defaults(func=_cmd_render)
 
     rp = sub.add_parser("reproduce", help="the paper's experiments: train, evaluate, report")

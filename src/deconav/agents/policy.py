@@ -81,6 +81,17 @@ class PolicyController:
                 a = self.agent.sample(head, self._gen)[0]
         return a.numpy()
 
+    def action_scores(self, obs: np.ndarray) -> np.ndarray:
+        """The policy's logits for one observation, ``(num_actions,)``: its ranking of the
+        discrete actions (a safety shield takes the best-ranked safe one)."""
+        if not self.agent.discrete:
+            raise DecoNavError(f"{self.path}: action scores need a discrete-action policy")
+        with torch.no_grad():
+            head, _, _ = self.agent.policy(
+                torch.as_tensor(np.asarray(obs)[None], dtype=torch.float32)
+            )
+        return head[0].numpy()
+
     def reset(self, info: dict[str, Any]) -> None:
         """Nothing to reset: the policy is memoryless (stacked frames come in ``obs``)."""
 

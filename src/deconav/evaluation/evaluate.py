@@ -19,7 +19,12 @@ from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.scenario import load_scenario
-from deconav.evaluation.rollout import OUTCOME_CODES, make_controller, run_episode
+from deconav.evaluation.rollout import (
+    OUTCOME_CODES,
+    controller_env_options,
+    make_controller,
+    run_episode,
+)
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
 
 
@@ -36,6 +41,8 @@ class Evaluation:
     """L*: the geodesic shortest drivable path from each start to its goal (metres)."""
     dt: float = 0.2
     """The scenario's control period (s), for times."""
+    extra: dict[str, Any] | None = None
+    """Controller-specific numbers for the summary (a shield's override rate)."""
 
     def path_ratio(self) -> np.ndarray:
         """(L - L*) / L* of the successful episodes (Fig. 11-12's path-difference ratio)."""
@@ -68,6 +75,7 @@ class Evaluation:
             "smoothness_mean": _mean(ep.smoothness) if ep.smoothness is not None else None,
             "min_clearance_mean": _mean(ep.min_clearance),
             "wall_time_s": self.wall_time,
+            **(self.extra or {}),
         }
 
 
@@ -76,34 +84,51 @@ def _mean(x: np.ndarray) -> float | None:
 
 
 def evaluate(
-    scenario: str, controller: str, episodes: int = 1000, seed: int = 0, max_batch: int = 256
+    scenario: str,
+    controller: str,
+    episodes: int = 1000,
+    seed: int = 0,
+    max_batch: int = 256,
+    shield: dict[str, Any] | None = None,
 ) -> Evaluation:
-    """Run ``controller`` (a run directory, model file or controller name) on the suite."""
+    """Run ``controller`` (a run directory, model file or controller name) on the suite.
+
+    ``shield`` (options, possibly empty) wraps a trained policy in a safety shield
+    (:class:`~deconav.planners.shield.ShieldedController`); it then steps one env at a time.
+    """
     seeds = range(seed, seed + episodes)
     t0 = time.perf_counter()
-    if is_model(controller):
+    extra = None
+    if shield is not None:
+        batch, ctrl = _run_one_by_one(scenario, controller, seeds, shield)
+        extra = {"shield_override_rate": ctrl.overrides / max(ctrl.steps, 1)}
+        controller = f"{controller} (shielded)"
+    elif is_model(controller):
         policy = load_policy(controller)
         opts = policy.env_options()
         policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
     else:
-        batch = _run_one_by_one(scenario, controller, seeds)
+        batch, _ = _run_one_by_one(scenario, controller, seeds)
     sc = load_scenario(scenario)  # once, for L* and the control period
     lstar = optimal_lengths(sc, batch)
     dt = sc.world.episode.dt
-    return Evaluation(scenario, controller, seed, batch, time.perf_counter() - t0, lstar, dt)
+    wall = time.perf_counter() - t0
+    return Evaluation(scenario, controller, seed, batch, wall, lstar, dt, extra)
 
 
-def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatch:
-    env = DecoNavEnv(scenario)
-    ctrl = make_controller(controller, env)
+def _run_one_by_one(
+    scenario: str, controller: str, seeds: range, shield: dict[str, Any] | None = None
+) -> tuple[EpisodeBatch, Any]:
+    env = DecoNavEnv(scenario, **controller_env_options(controller))
+    ctrl = make_controller(controller, env, shield)
     rows = []
     for s in seeds:
         r = run_episode(env, ctrl, seed=s)
         rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
                      r.min_clearance, r.start, r.goal, r.smoothness))  # fmt: skip
     cols = list(zip(*rows, strict=True)) if rows else [[]] * 8
-    return EpisodeBatch(
+    batch = EpisodeBatch(
         np.asarray(list(seeds)),
         np.asarray(cols[0], dtype=np.int64),
         np.asarray(cols[1], dtype=np.int64),
@@ -114,6 +139,7 @@ def _run_one_by_one(scenario: str, controller: str, seeds: range) -> EpisodeBatc
         np.asarray(cols[6], dtype=float).reshape(-1, 2),
         np.asarray(cols[7], dtype=float),
     )
+    return batch, ctrl
 
 
 def format_summary(s: dict[str, Any]) -> str:

@@ -17,6 +17,7 @@ from deconav.planners.base import Controller
 from deconav.planners.follower import PlannerController
 from deconav.planners.reactive import GoalSeeker
 from deconav.planners.replanning import ReplanningController
+from deconav.planners.shield import ShieldedController
 from deconav.planners.spacetime import PredictiveController
 
 OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
@@ -56,12 +57,31 @@ CONTROLLERS = {
 }
 
 
-def make_controller(name: str, env: DecoNavEnv) -> Controller:
-    """A controller for ``env``: a run directory or model file, or a controller name."""
+SHIELD_OPTIONS = ("horizon", "beam", "growth", "margin")
+"""Keyword arguments of :class:`ShieldedController` that ``--shield-option`` may set."""
+
+
+def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = None) -> Controller:
+    """A controller for ``env``: a run directory or model file, or a controller name.
+
+    ``shield`` (a dict of :data:`SHIELD_OPTIONS`, possibly empty) wraps a trained discrete-action
+    policy in a :class:`ShieldedController`; None leaves it alone.
+    """
     if is_model(name):
         policy = load_policy(name)
         policy.check_env(env.observation_space.shape[0], str(name))
-        return policy
+        if shield is None:
+            return policy
+        unknown = sorted(set(shield) - set(SHIELD_OPTIONS))
+        if unknown:
+            raise DecoNavError(
+                f"--shield-option {unknown[0]}: unknown; use {', '.join(SHIELD_OPTIONS)}"
+            )
+        if not hasattr(policy, "action_scores") or env.core.action_table is None:
+            raise DecoNavError(f"{name}: --shield needs a policy with discrete actions")
+        return ShieldedController(env.core, policy, **shield)
+    if shield is not None:
+        raise DecoNavError(f"{name}: --shield wraps a trained policy, not a planner")
     if name in CONTROLLERS:
         return CONTROLLERS[name](env.core)
     raise DecoNavError(
@@ -141,9 +161,15 @@ def _frame(env: DecoNavEnv, controller: Controller) -> np.ndarray:
 
 
 def render_episode(
-    scenario: str, controller: str, out: str | Path, seed: int = 0, **env_options: Any
+    scenario: str,
+    controller: str,
+    out: str | Path,
+    seed: int = 0,
+    shield: dict[str, Any] | None = None,
+    **env_options: Any,
 ) -> EpisodeResult:
-    """Run one episode and write it as a GIF (every step) or PNG (the final picture)."""
+    """Run one episode and write it as a GIF (every step) or PNG (the final picture);
+    ``shield`` as in :func:`make_controller`."""
     from deconav.envs.render import save_frames
 
     out = Path(out)
@@ -151,7 +177,7 @@ def render_episode(
         raise DecoNavError(f"{out}: --out must end in .gif or .png")
     env_options = {**controller_env_options(controller), **env_options}
     env = DecoNavEnv(scenario, render_mode="rgb_array", **env_options)
-    ctrl = make_controller(controller, env)
+    ctrl = make_controller(controller, env, shield)
     if out.suffix.lower() == ".png":
         result = run_episode(env, ctrl, seed=seed)
         result.frames = [_frame(env, ctrl)]
