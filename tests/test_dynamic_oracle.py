@@ -211,7 +211,7 @@ def test_shield_vetoes_the_fatal_choice_and_leaves_safe_ones_alone():
     assert _drive(core, act) != COLLISION
     assert shield.overrides > 0
     assert shield.overrides == sum(a != full_ahead for a in actions)
-    assert 0 < actions.count(full_ahead)  # the policy's choice is taken whenever it is safe
+    assert actions.count(full_ahead) > 0  # the policy's choice is taken whenever it is safe
 
 
 def test_shield_needs_a_policy_and_its_options_are_checked(tmp_path):
