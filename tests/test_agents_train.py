@@ -187,13 +187,13 @@ def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli, sig):
     out = tmp_path / "run"
     sets = [x for k, v in TINY.items() for x in ("--set", f"{k}={v}".replace("'", ""))]
     proc = start_cli(["train", "env1-static", "--steps", "200000", "--out", str(out), *sets])
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # generous: a cold numba cache on a loaded machine is slow
     while time.time() < deadline:  # wait until a few iterations are logged
         if (out / "metrics.csv").exists() and len(read_metrics(out)) >= 3:
             break
         time.sleep(0.2)
     proc.send_signal(sig)
-    stdout, stderr = proc.communicate(timeout=120)
+    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     assert "interrupted" in stdout
     saved = torch.load(out / "checkpoint.pt", weights_only=True)

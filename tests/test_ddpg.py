@@ -159,13 +159,13 @@ def test_ctrl_c_saves_and_resume_finishes(tmp_path, start_cli):
     tiny = {**TINY, "checkpoint_every": 1_000_000}
     argv = ["train", "env1-static", "--algo", "ddpg", "--steps", "1000000", "--out", str(out)]
     proc = start_cli([*argv, *sets(tiny)])
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # generous: a cold numba cache on a loaded machine is slow
     while time.time() < deadline:  # wait until a few rows are logged
         if (out / "metrics.csv").exists() and len(read_metrics(out)) >= 2:
             break
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
+    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     assert "interrupted" in stdout
     saved = torch.load(out / "checkpoint.pt", weights_only=True)
