@@ -123,6 +123,35 @@ def test_mismatched_model_is_a_clear_error(tmp_path, capsys):
     assert "model.pt" in err and "does not match" in err and len(err.splitlines()) == 1
 
 
+def test_training_steps_the_simulator_on_its_own_thread_and_restores_the_pool(tmp_path):
+    """Two runs side by side must not fight over the cores: the simulator steps on the calling
+    thread while training (``sim_threads: 1``), and the pool's size is back afterwards."""
+    import numba
+
+    from deconav.envs import vector_env
+
+    built = []
+    original = vector_env.DecoNavVectorEnv.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        built.append(self.core.sim._serial)
+
+    before = numba.get_num_threads()
+    vector_env.DecoNavVectorEnv.__init__ = spy
+    try:
+        train(
+            "env1-static",
+            tiny("ppo-s", steps=256, num_envs=32, n_steps=8),
+            tmp_path,
+            progress=False,
+        )
+    finally:
+        vector_env.DecoNavVectorEnv.__init__ = original
+    assert built == [True]  # 32 envs would use the pool otherwise
+    assert numba.get_num_threads() == before
+
+
 def test_model_on_other_observations_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     train("env1-static", tiny("ppo-s", steps=256, beams=12), out, progress=False)
@@ -140,6 +169,7 @@ def test_model_on_other_observations_is_refused(tmp_path, capsys):
         (["train", "env1-static", "--algo", "ppo-x"], "algo"),
         (["train", "env1-static", "--set", "no_such_key=1"], "no_such_key"),
         (["train", "env1-static", "--set", "lr=fast"], "lr"),
+        (["train", "env1-static", "--set", "sim_threads=0"], "sim_threads"),
         (["train", "no-such-scenario", "--steps", "256"], "no-such-scenario"),
         (["eval", "env1-static", "/no/such/run"], "/no/such/run"),
     ],

@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import example, given, settings
@@ -18,7 +19,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from deconav.envs.scenario import load_scenario
-from deconav.sim import BatchSim, EpisodeSpec, RobotSpec, WorldSpec, rasterize
+from deconav.errors import DecoNavError
+from deconav.sim import BatchSim, EpisodeSpec, RobotSpec, WorldSpec, rasterize, set_sim_threads
 
 SCENARIOS = ("env1-static", "env1-dynamic", "env2-static", "env2-dynamic")
 
@@ -460,11 +462,27 @@ def test_reached_and_truncated():
     assert not sim.reached[1]
 
 
+def test_one_sim_thread_means_the_calling_thread_and_the_count_is_restorable():
+    before = numba.get_num_threads()
+    previous = set_sim_threads(1)
+    try:
+        assert previous == before
+        assert BatchSim(open_world(), 64, seed=0)._serial
+    finally:
+        set_sim_threads(previous)
+    assert numba.get_num_threads() == before
+    assert BatchSim(open_world(), 64, seed=0)._serial == (before == 1)
+    with pytest.raises(DecoNavError, match="sim_threads 0"):
+        set_sim_threads(0)
+
+
 def test_flags_on_the_thread_pool_equal_the_calling_thread():
     """Batches of 16 or more run on numba's pool, split into ranges of environments (37 does not
     divide evenly), smaller ones on the calling thread: the same episodes must give the same
     states and flags either way, timeouts and partial resets included."""
-    pooled, serial = open_sim(37, max_steps=7), open_sim(37, max_steps=7)
+    # Two simulators (open_sim is cached: it would hand back the same one twice).
+    pooled, serial = (BatchSim(open_world(max_steps=7), 37, seed=0) for _ in range(2))
+    assert pooled._serial == (numba.get_num_threads() == 1)  # the pool, given two cores
     serial._serial = True  # force the calling-thread drivers for the whole batch
     for sim in (pooled, serial):
         sim.seed(list(range(100, 137)))

@@ -148,6 +148,10 @@ class PPOConfig:
     """Write a resumable checkpoint every this many steps (and on Ctrl-C and at the end)."""
     tensorboard: bool = True
     """Write TensorBoard events next to ``metrics.csv``."""
+    sim_threads: int = 1
+    """Threads of the simulator's compiled step (the networks always use one). One leaves the
+    other core to a second run: with two threads each, two runs side by side on 2 cores went
+    5.5x slower (docs/benchmarks.md); alone, a second thread gains a few per cent at most."""
 
     @property
     def batch_size(self) -> int:
@@ -265,6 +269,7 @@ def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
             "needs discrete actions (one prediction per action); set it false for continuous",
         ),
         (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
+        (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
     ]
     for ok, key, problem in checks:
         if not ok:

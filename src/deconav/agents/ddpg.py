@@ -53,6 +53,7 @@ from deconav.envs.episodes import EpisodeBatch, optimal_lengths, run_seeded_epis
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
 from deconav.errors import ConfigError, DecoNavError
+from deconav.sim import set_sim_threads
 
 #: Written into DDPG files; see :mod:`deconav.agents.checkpoint`.
 MODEL_FORMAT = "deconav-ddpg-model/1"
@@ -153,6 +154,8 @@ class DDPGConfig:
     holds the filled part of the replay buffer: about 260 bytes per transition at 24 beams."""
     tensorboard: bool = True
     """Write TensorBoard events next to ``metrics.csv``."""
+    sim_threads: int = 1
+    """Threads of the simulator's compiled step (as PPO's ``sim_threads``)."""
 
     @property
     def action_type(self) -> str:
@@ -183,6 +186,7 @@ def validate(cfg: DDPGConfig, source: str | Path | None = None) -> DDPGConfig:
         (len(cfg.hidden_sizes) >= 1, "hidden_sizes", "needs at least one layer"),
         (cfg.log_every >= 1, "log_every", "must be at least 1"),
         (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
+        (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
     ]
     for ok, key, problem in checks:
         if not ok:
@@ -317,6 +321,7 @@ def train(
         yaml.safe_dump({"scenario": label, **cfg.to_dict()}, sort_keys=False)
     )
 
+    sim_threads_before = set_sim_threads(cfg.sim_threads)  # restored at the end
     # -- environments and the SB3 model --------------------------------------------------------
     envs = DecoNavVectorEnv(sc, cfg.num_envs, **env_options(cfg))
     envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
@@ -533,6 +538,7 @@ def train(
                 save_checkpoint(now)
     finally:
         torch.set_flush_denormal(False)
+        set_sim_threads(sim_threads_before)
         bar.close()
         log.close()
 

@@ -41,6 +41,7 @@ from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
+from deconav.sim import set_sim_threads
 
 
 def env_options(cfg: PPOConfig) -> dict[str, Any]:
@@ -118,6 +119,7 @@ def train(
     config_record = {"scenario": label, **cfg.to_dict()}
     (out / "config.yaml").write_text(yaml.safe_dump(config_record, sort_keys=False))
 
+    sim_threads_before = set_sim_threads(cfg.sim_threads)  # restored at the end
     # -- environments and networks -------------------------------------------------------------
     envs = DecoNavVectorEnv(sc, cfg.num_envs, **env_options(cfg))
     envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
@@ -402,6 +404,7 @@ def train(
                 save_checkpoint()
     finally:
         torch.set_flush_denormal(False)
+        set_sim_threads(sim_threads_before)
         bar.close()
         log.close()
 

@@ -3,7 +3,7 @@
 Numbers only: nothing here knows about rewards, observations or learning.
 """
 
-from deconav.sim.batch import BatchSim, scan
+from deconav.sim.batch import BatchSim, scan, set_sim_threads
 from deconav.sim.grid import OccupancyGrid, load_map_server, rasterize, save_map_server
 from deconav.sim.world import DiscSpec, EpisodeSpec, LidarSpec, RobotSpec, WorldSpec
 
@@ -19,4 +19,5 @@ __all__ = [
     "rasterize",
     "save_map_server",
     "scan",
+    "set_sim_threads",
 ]

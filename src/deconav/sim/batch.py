@@ -48,6 +48,24 @@ def _lidar_maps(
     return march, index
 
 
+def set_sim_threads(threads: int | None) -> int:
+    """Let the simulator's compiled kernels use ``threads`` threads in this process from now on
+    (None: every core numba sees). Returns the previous number, to restore it.
+
+    With one thread, simulators built afterwards step on the calling thread. Jobs that run side
+    by side should each take one: numba's OpenMP workers spin while they wait for work, and two
+    2-thread training runs on 2 cores were 5.5x slower than two 1-thread ones
+    (docs/benchmarks.md). Simulators built before the call keep their drivers.
+    """
+    limit = numba.config.NUMBA_NUM_THREADS
+    n = limit if threads is None else int(threads)
+    if n < 1:
+        raise DecoNavError(f"sim_threads {threads}: must be at least 1")
+    previous = numba.get_num_threads()
+    numba.set_num_threads(min(n, limit))
+    return previous
+
+
 def _chunks(n: int) -> int:
     """How many ranges a batch of ``n`` is split into on the thread pool: a few per thread, so
     that one slow range (long scans) does not leave the other threads idle."""
@@ -116,8 +134,9 @@ class BatchSim:
         self.reached = np.zeros(n, dtype=bool)
         self.truncated = np.zeros(n, dtype=bool)
         self._every = np.arange(n)
-        # Below this many envs, launching threads costs more than it saves (4x at N = 1).
-        self._serial = n < 16
+        # Below this many envs, launching threads costs more than it saves (4x at N = 1); with
+        # one thread (set_sim_threads) the pool has nothing to add.
+        self._serial = n < 16 or numba.get_num_threads() == 1
         self._work = np.zeros((n, 6, b))  # per-env lidar scratch (directions, march state)
         self._act = np.zeros((n, b), dtype=np.int64)
 
