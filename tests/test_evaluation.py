@@ -113,6 +113,25 @@ def test_metrics_of_a_scripted_trajectory(tmp_path):
     assert r.min_clearance == pytest.approx(2.0 - 1.05 - 0.0, abs=0.1)  # nearest wall ~0.95 m
 
 
+def test_worker_processes_give_the_same_episodes_and_shield_counts():
+    """Splitting a one-by-one suite between processes changes the wall time, nothing else."""
+    from deconav.cli import main
+
+    def same(a, b):
+        for name in ("seeds", "outcome", "steps", "episode_return", "path_length", "start"):
+            np.testing.assert_array_equal(getattr(a.episodes, name), getattr(b.episodes, name))
+        assert a.summary() | {"wall_time_s": 0} == b.summary() | {"wall_time_s": 0}
+
+    same(evaluate("env1-dynamic", "astar", episodes=9, seed=40),
+         evaluate("env1-dynamic", "astar", episodes=9, seed=40, workers=2))  # fmt: skip
+    model = "models/env1-dynamic/ppo-sca"
+    alone = evaluate("env1-dynamic", model, episodes=4, seed=3, shield={})  # vetoes in 3 of 4
+    split = evaluate("env1-dynamic", model, episodes=4, seed=3, shield={}, workers=2)
+    same(alone, split)
+    assert split.summary()["shield_override_rate"] > 0
+    assert main(["eval", "env1-static", "astar", "--episodes", "2", "--workers", "0"]) == 2
+
+
 def test_the_same_suite_gives_the_same_episodes_to_every_controller(tmp_path):
     """Batched policies and one-by-one planners face identical starts, goals and obstacles."""
     from deconav.agents.config import train_config

@@ -169,8 +169,15 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from deconav.evaluation.evaluate import evaluate, format_summary
 
     shield = _shield_options(args)
+    if args.workers < 1:
+        raise DecoNavError(f"--workers {args.workers}: must be at least 1")
     result = evaluate(
-        args.scenario, args.controller, episodes=args.episodes, seed=args.seed, shield=shield
+        args.scenario,
+        args.controller,
+        episodes=args.episodes,
+        seed=args.seed,
+        shield=shield,
+        workers=args.workers,
     )
     summary = result.summary()
     if args.report:
@@ -178,7 +185,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
         command = (
             f"deconav eval {args.scenario} {args.controller} --episodes {args.episodes} "
-            f"--seed {args.seed}{_shield_flags(args)} --report {args.report}"
+            f"--seed {args.seed}{_shield_flags(args)}"
+            + (f" --workers {args.workers}" if args.workers > 1 else "")
+            + f" --report {args.report}"
         )
         write_report(result, args.report, command)
     if args.json:
@@ -287,6 +296,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--report", metavar="FILE.md", help="also write a Markdown report")
+    e.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes for planners and shielded policies, which step one env at a time "
+        "(same results; default 1)",
+    )
     _add_shield_arguments(e)
     e.set_defaults(func=_cmd_eval)
 

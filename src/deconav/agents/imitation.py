@@ -28,16 +28,11 @@ latest student) and ``best.pt`` (the student of the best evaluation).
 from __future__ import annotations
 
 import csv
-import ctypes
 import dataclasses
 import math
-import signal
-import sys
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +48,7 @@ from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.scenario import load_scenario
+from deconav.workers import process_pool
 
 CHECKPOINT_FORMAT = "deconav-imitation-checkpoint/1"
 
@@ -315,13 +311,7 @@ def imitate(
         wall_offset = float(state["wall_time"])
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
     start = time.perf_counter()
-    pool = (
-        ProcessPoolExecutor(
-            icfg.workers, mp_context=get_context("spawn"), initializer=_exit_with_parent
-        )
-        if icfg.workers > 1
-        else None
-    )
+    pool = process_pool(icfg.workers) if icfg.workers > 1 else None
     metrics = out / "metrics.csv"
     try:
         for r in range(first_round, icfg.rounds):
@@ -417,13 +407,6 @@ def imitate(
     return ImitationResult(
         out, icfg.rounds, n, best_eval, wall_offset + time.perf_counter() - start
     )
-
-
-def _exit_with_parent() -> None:
-    """In a collection worker: ask Linux to end it when the DAgger process dies. A killed
-    parent runs no ``finally``, and its idle workers would otherwise wait for work forever."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _append_row(path: Path, row: dict[str, Any], fresh: bool) -> None:

@@ -13,19 +13,9 @@ import torch
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.files import model_path
 from deconav.agents.networks import ActorCritic
 from deconav.errors import DecoNavError
-
-
-def model_path(path: str | Path) -> Path:
-    """``path`` itself if it is a file, else ``path/model.pt`` (a run directory)."""
-    path = Path(path)
-    return path / "model.pt" if path.is_dir() else path
-
-
-def is_model(path: str | Path) -> bool:
-    """Whether ``path`` names a model file or a run directory holding one."""
-    return model_path(path).is_file()
 
 
 class PolicyController:

@@ -14,11 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from deconav.agents.policy import is_model, load_policy
+from deconav.agents.files import is_model
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.scenario import load_scenario
+from deconav.errors import DecoNavError
 from deconav.evaluation.rollout import (
     OUTCOME_CODES,
     controller_env_options,
@@ -26,6 +27,7 @@ from deconav.evaluation.rollout import (
     run_episode,
 )
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
+from deconav.workers import process_pool
 
 
 @dataclass
@@ -90,26 +92,38 @@ def evaluate(
     seed: int = 0,
     max_batch: int = 256,
     shield: dict[str, Any] | None = None,
+    workers: int = 1,
 ) -> Evaluation:
     """Run ``controller`` (a run directory, model file or controller name) on the suite.
 
-    ``shield`` (options, possibly empty) wraps a trained policy in a safety shield
-    (:class:`~deconav.planners.shield.ShieldedController`); it then steps one env at a time.
+    Args:
+        scenario: scenario name or YAML path.
+        controller: a run directory or model file (a learned policy), or a controller name.
+        episodes: episodes in the suite.
+        seed: the suite's first seed.
+        max_batch: most episodes a learned policy runs at once.
+        shield: options (possibly empty) of a safety shield around a learned policy
+            (:class:`~deconav.planners.shield.ShieldedController`); it then steps one env at a
+            time. None: no shield.
+        workers: processes for controllers that step one env at a time (planners, shielded
+            policies); the episodes are split between them and the results are the same.
+            Batched policies ignore it.
     """
     seeds = range(seed, seed + episodes)
     t0 = time.perf_counter()
     extra = None
-    if shield is not None:
-        batch, ctrl = _run_one_by_one(scenario, controller, seeds, shield)
-        extra = {"shield_override_rate": ctrl.overrides / max(ctrl.steps, 1)}
-        controller = f"{controller} (shielded)"
-    elif is_model(controller):
+    if shield is not None or not is_model(controller):
+        batch, overrides, steps = _run_one_by_one(scenario, controller, seeds, shield, workers)
+        if shield is not None:
+            extra = {"shield_override_rate": overrides / max(steps, 1)}
+            controller = f"{controller} (shielded)"
+    else:
+        from deconav.agents.policy import load_policy  # torch: only when a policy runs
+
         policy = load_policy(controller)
         opts = policy.env_options()
         policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
-    else:
-        batch, _ = _run_one_by_one(scenario, controller, seeds)
     sc = load_scenario(scenario)  # once, for L* and the control period
     lstar = optimal_lengths(sc, batch)
     dt = sc.world.episode.dt
@@ -118,15 +132,27 @@ def evaluate(
 
 
 def _run_one_by_one(
-    scenario: str, controller: str, seeds: range, shield: dict[str, Any] | None = None
-) -> tuple[EpisodeBatch, Any]:
-    env = DecoNavEnv(scenario, **controller_env_options(controller))
-    ctrl = make_controller(controller, env, shield)
-    rows = []
-    for s in seeds:
-        r = run_episode(env, ctrl, seed=s)
-        rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
-                     r.min_clearance, r.start, r.goal, r.smoothness))  # fmt: skip
+    scenario: str,
+    controller: str,
+    seeds: range,
+    shield: dict[str, Any] | None = None,
+    workers: int = 1,
+) -> tuple[EpisodeBatch, int, int]:
+    """The suite one episode at a time, in ``workers`` processes if more than one. Returns the
+    episodes and the shield's overrides and steps (zeros without a shield)."""
+    if workers < 1:
+        raise DecoNavError(f"workers {workers}: must be at least 1")
+    if workers == 1 or len(seeds) < 2:
+        _start_controller(scenario, controller, shield)
+        parts = [_run_seeds(seeds)]
+    else:
+        # A few chunks per worker, so that one slow chunk does not leave the others idle; map
+        # keeps them in seed order.
+        size = max(1, math.ceil(len(seeds) / (4 * workers)))
+        chunks = [seeds[i : i + size] for i in range(0, len(seeds), size)]
+        with process_pool(workers, _start_controller, (scenario, controller, shield)) as pool:
+            parts = list(pool.map(_run_seeds, chunks))
+    rows = [row for part in parts for row in part[0]]
     cols = list(zip(*rows, strict=True)) if rows else [[]] * 8
     batch = EpisodeBatch(
         np.asarray(list(seeds)),
@@ -139,7 +165,31 @@ def _run_one_by_one(
         np.asarray(cols[6], dtype=float).reshape(-1, 2),
         np.asarray(cols[7], dtype=float),
     )
-    return batch, ctrl
+    return batch, sum(p[1] for p in parts), sum(p[2] for p in parts)
+
+
+_ONE_BY_ONE: tuple[DecoNavEnv, Any] | None = None
+"""This process's env and controller for :func:`_run_seeds` (one per worker process)."""
+
+
+def _start_controller(scenario: str, controller: str, shield: dict[str, Any] | None) -> None:
+    global _ONE_BY_ONE
+    env = DecoNavEnv(scenario, **controller_env_options(controller))
+    _ONE_BY_ONE = (env, make_controller(controller, env, shield))
+
+
+def _run_seeds(seeds: range) -> tuple[list[tuple], int, int]:
+    """Episodes ``seeds`` with this process's controller: rows of results, and how many of its
+    steps the shield overrode and took (controllers are deterministic and reset per episode, so
+    which process runs an episode does not change it)."""
+    env, ctrl = _ONE_BY_ONE
+    overrides, steps = getattr(ctrl, "overrides", 0), getattr(ctrl, "steps", 0)
+    rows = []
+    for s in seeds:
+        r = run_episode(env, ctrl, seed=s)
+        rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
+                     r.min_clearance, r.start, r.goal, r.smoothness))  # fmt: skip
+    return rows, getattr(ctrl, "overrides", 0) - overrides, getattr(ctrl, "steps", 0) - steps
 
 
 def format_summary(s: dict[str, Any]) -> str:

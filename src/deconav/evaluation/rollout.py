@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from deconav.agents.policy import is_model, load_policy
+from deconav.agents.files import is_model
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.errors import DecoNavError
@@ -68,6 +68,8 @@ def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = 
     policy in a :class:`ShieldedController`; None leaves it alone.
     """
     if is_model(name):
+        from deconav.agents.policy import load_policy  # torch: only when a policy drives
+
         policy = load_policy(name)
         policy.check_env(env.observation_space.shape[0], str(name))
         if shield is None:
@@ -92,7 +94,11 @@ def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = 
 
 def controller_env_options(name: str) -> dict[str, Any]:
     """Env options a controller needs (a trained model fixes reward, actions and frames)."""
-    return load_policy(name).env_options() if is_model(name) else {}
+    if not is_model(name):
+        return {}
+    from deconav.agents.policy import load_policy
+
+    return load_policy(name).env_options()
 
 
 @dataclass
