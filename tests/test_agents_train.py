@@ -253,12 +253,14 @@ def test_ppo_s_learns_env1_static(tmp_path):
 
 def test_sb3_ppo_runs_on_the_batched_env():
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     from deconav.agents.sb3_vec_env import SB3VecEnv
     from deconav.envs import DecoNavVectorEnv
 
     venv = SB3VecEnv(DecoNavVectorEnv("env1-static", 4, seed=0), seed=0)
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no /tmp/SB3-<date> directory
     model.learn(256)
     assert model.num_timesteps == 256
     # Truncation is reported the SB3 way, so SB3 bootstraps it.

@@ -58,6 +58,7 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
     ``DummyVecEnv`` of single Gymnasium envs (``dummy``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
     from torch import nn
 
     from deconav.agents.sb3_vec_env import SB3VecEnv
@@ -74,7 +75,7 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
         )  # fmt: skip
         env = _scaled_reward(env, cfg.reward_scale)  # the same fixed scale as ours
     lr = cfg.lr
-    return PPO(
+    model = PPO(
         "MlpPolicy",
         env,
         learning_rate=(lambda f: f * lr) if cfg.anneal_lr else lr,
@@ -96,6 +97,10 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
         device="cpu",
         verbose=0,
     )
+    # What SB3 sets up itself at verbose=0 (records, writes nothing), minus the empty
+    # /tmp/SB3-<date> directory it would make on every learn().
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def _scaled_reward(venv, scale: float):
