@@ -9,3 +9,6 @@ PY=${PYTHON:-python3}
 python -m pip install -q --upgrade pip
 python -c "import torch" 2>/dev/null || python -m pip install -q "torch==2.13.0"
 python -m pip install -q -e ".[dev,bench]"
+# Compile the numba kernels once into their on-disk cache (about 1.5 min the first time, a few
+# seconds afterwards), so the first command and the test workers start warm.
+python -m deconav.precompile

@@ -114,7 +114,7 @@ def march_field(clearance, res):
     return np.ascontiguousarray(np.where(clearance > 0.0, steps, 0.0), dtype=np.float32)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, tf, act):
     """Ranges along unit directions ``(bc[b], bs[b])`` to the first occupied cell (or rmax).
 
@@ -198,7 +198,7 @@ def _atan2_approx(y, x):
     return -a if y < 0.0 else a
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cast_edges(
     edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
     rmax, t,
@@ -274,7 +274,7 @@ def _cast_edges(
                 b = 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cast_map(
     march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
     x, y, th, beam_cos, beam_sin, windowed, rmax, w, act,
@@ -311,7 +311,7 @@ def _cast_map(
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
     """Shorten ranges ``t`` where beams ``(bc, bs)`` from (x, y) hit the disc (cx, cy, r) first."""
     fx = x - cx
@@ -335,7 +335,7 @@ def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
 WINDOW_BEAMS = 64
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cast_disc_window(x, y, th, bc, bs, cx, cy, r, rmax, t):
     """:func:`_cast_disc_beams` for evenly spaced beams (beam b at ``th + 2 pi b / B``): only the
     beams within the disc's angular half-width ``asin(r / d)`` of its bearing can hit it."""
@@ -385,7 +385,7 @@ def _wrap(a):
 # Per-environment pieces shared by step and reset
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sense(
     i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
     ox, oy, res, inv_res,
@@ -437,7 +437,7 @@ def _disc_clear(clear, ox, oy, inv_res, x, y, r):
     return _clearance_at(clear, ox, oy, inv_res, x, y) >= r
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
     """Move a disc at constant velocity; reflect off the static map (it never enters a wall)."""
     x = disc_pos[i, m, 0]
@@ -493,7 +493,7 @@ def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
     disc_vel[i, m, 1] = -uy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sample_point(cands, rng, i, res):
     """A uniform point inside a random candidate cell (cells are ``res`` wide)."""
     k = int(_uniform(rng, i) * cands.shape[0])

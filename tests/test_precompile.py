@@ -1,0 +1,34 @@
+"""`python -m deconav.precompile` (run by scripts/setup.sh) must reach every compiled kernel."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+# Run in a fresh process: in this one, other tests may already have called the kernels.
+CHECK = """
+import importlib, json
+import numba
+from numba.core.registry import CPUDispatcher
+from deconav.precompile import precompile
+precompile()
+compiled = {}
+for name in ("deconav.sim.kernels", "deconav.envs.observe", "deconav.planners.astar",
+             "deconav.planners.rrt"):
+    for attr, fn in vars(importlib.import_module(name)).items():
+        # Public kernels are the ones called from Python; private ones compile into them.
+        if isinstance(fn, CPUDispatcher) and fn.__module__ == name and attr[0] != "_":
+            if fn.targetoptions.get("parallel") and numba.config.NUMBA_NUM_THREADS == 1:
+                continue  # one thread: the pool drivers are never used
+            compiled[f"{name}.{attr}"] = bool(fn.signatures)
+print(json.dumps(compiled))
+"""
+
+
+def test_precompile_compiles_every_public_kernel():
+    out = subprocess.run([sys.executable, "-c", CHECK], capture_output=True, text=True, check=True)
+    compiled = json.loads(out.stdout.strip().splitlines()[-1])
+    missed = [name for name, done in compiled.items() if not done]
+    assert not missed, f"precompile does not run {missed}"
+    assert "deconav.sim.kernels.step_kernel_serial" in compiled and len(compiled) >= 10
