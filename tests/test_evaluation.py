@@ -9,6 +9,7 @@ import pytest
 from scipy import stats
 
 from deconav.envs.nav_env import DecoNavEnv
+from deconav.errors import DecoNavError
 from deconav.evaluation.evaluate import evaluate
 from deconav.evaluation.rollout import run_episode
 from deconav.evaluation.stats import bootstrap_mean_ci, wilson_interval
@@ -130,6 +131,8 @@ def test_worker_processes_give_the_same_episodes_and_shield_counts():
     same(alone, split)
     assert split.summary()["shield_override_rate"] > 0
     assert main(["eval", "env1-static", "astar", "--episodes", "2", "--workers", "0"]) == 2
+    with pytest.raises(DecoNavError, match="workers 0"):  # batched policies check it too
+        evaluate("env1-static", "models/env1-static/ppo-s", episodes=1, workers=0)
 
 
 def test_the_same_suite_gives_the_same_episodes_to_every_controller(tmp_path):

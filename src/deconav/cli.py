@@ -143,7 +143,8 @@ def _shield_options(args: argparse.Namespace) -> dict | None:
 
 
 def _shield_flags(args: argparse.Namespace) -> str:
-    if not args.shield and not args.shield_option:
+    """The shield flags as given, for the command a report shows."""
+    if _shield_options(args) is None:
         return ""
     return " --shield" + "".join(f" --shield-option {o}" for o in args.shield_option or [])
 
@@ -169,8 +170,6 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from deconav.evaluation.evaluate import evaluate, format_summary
 
     shield = _shield_options(args)
-    if args.workers < 1:
-        raise DecoNavError(f"--workers {args.workers}: must be at least 1")
     result = evaluate(
         args.scenario,
         args.controller,

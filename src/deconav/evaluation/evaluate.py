@@ -107,8 +107,10 @@ def evaluate(
             time. None: no shield.
         workers: processes for controllers that step one env at a time (planners, shielded
             policies); the episodes are split between them and the results are the same.
-            Batched policies ignore it.
+            Batched policies run in this process whatever it is.
     """
+    if workers < 1:
+        raise DecoNavError(f"workers {workers}: must be at least 1")
     seeds = range(seed, seed + episodes)
     t0 = time.perf_counter()
     extra = None
@@ -140,17 +142,14 @@ def _run_one_by_one(
 ) -> tuple[EpisodeBatch, int, int]:
     """The suite one episode at a time, in ``workers`` processes if more than one. Returns the
     episodes and the shield's overrides and steps (zeros without a shield)."""
-    if workers < 1:
-        raise DecoNavError(f"workers {workers}: must be at least 1")
     if workers == 1 or len(seeds) < 2:
-        _start_controller(scenario, controller, shield)
-        parts = [_run_seeds(seeds)]
+        parts = [_run_seeds(seeds, _start_controller(scenario, controller, shield))]
     else:
         # A few chunks per worker, so that one slow chunk does not leave the others idle; map
         # keeps them in seed order.
         size = max(1, math.ceil(len(seeds) / (4 * workers)))
         chunks = [seeds[i : i + size] for i in range(0, len(seeds), size)]
-        with process_pool(workers, _start_controller, (scenario, controller, shield)) as pool:
+        with process_pool(workers, _start_worker, (scenario, controller, shield)) as pool:
             parts = list(pool.map(_run_seeds, chunks))
     rows = [row for part in parts for row in part[0]]
     cols = list(zip(*rows, strict=True)) if rows else [[]] * 8
@@ -168,21 +167,29 @@ def _run_one_by_one(
     return batch, sum(p[1] for p in parts), sum(p[2] for p in parts)
 
 
-_ONE_BY_ONE: tuple[DecoNavEnv, Any] | None = None
-"""This process's env and controller for :func:`_run_seeds` (one per worker process)."""
-
-
-def _start_controller(scenario: str, controller: str, shield: dict[str, Any] | None) -> None:
-    global _ONE_BY_ONE
+def _start_controller(
+    scenario: str, controller: str, shield: dict[str, Any] | None
+) -> tuple[DecoNavEnv, Any]:
     env = DecoNavEnv(scenario, **controller_env_options(controller))
-    _ONE_BY_ONE = (env, make_controller(controller, env, shield))
+    return env, make_controller(controller, env, shield)
 
 
-def _run_seeds(seeds: range) -> tuple[list[tuple], int, int]:
-    """Episodes ``seeds`` with this process's controller: rows of results, and how many of its
-    steps the shield overrode and took (controllers are deterministic and reset per episode, so
-    which process runs an episode does not change it)."""
-    env, ctrl = _ONE_BY_ONE
+_WORKER: tuple[DecoNavEnv, Any] | None = None
+"""A worker process's env and controller, for :func:`_run_seeds`."""
+
+
+def _start_worker(scenario: str, controller: str, shield: dict[str, Any] | None) -> None:
+    global _WORKER
+    _WORKER = _start_controller(scenario, controller, shield)
+
+
+def _run_seeds(
+    seeds: range, started: tuple[DecoNavEnv, Any] | None = None
+) -> tuple[list[tuple], int, int]:
+    """Episodes ``seeds`` with ``started`` (env, controller), by default the worker's: rows of
+    results, and how many of its steps the shield overrode and took (controllers are
+    deterministic and reset per episode, so which process runs an episode does not change it)."""
+    env, ctrl = started or _WORKER
     overrides, steps = getattr(ctrl, "overrides", 0), getattr(ctrl, "steps", 0)
     rows = []
     for s in seeds:
