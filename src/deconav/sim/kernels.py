@@ -13,6 +13,10 @@ cell sides (every shipped scenario), each beam is intersected with those edges e
 through the grid by sphere tracing on the clearance field instead (each step jumps by the
 distance to the nearest obstacle, less a cell for safety, then one bisection). Moving discs are
 intersected analytically.
+
+The kernels are one file on purpose (it is longer than our usual 500 lines): numba's on-disk
+cache is invalidated per source file, so a kernel that called a compiled function from another
+file would keep running the old machine code after that file changed.
 """
 
 from __future__ import annotations
