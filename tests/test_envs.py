@@ -215,6 +215,45 @@ def test_obstacle_tracks_reach_the_policy_and_static_scenes_give_zeros():
         DecoNavEnv("env1-static", obstacle_tracks=-1)
 
 
+def test_held_action_lookahead_against_hand_computed_collision_times():
+    """Wall and disc ahead at known distances: the steps each action survives, by hand."""
+    from deconav.envs.core import NavCore
+
+    core = NavCore("env1-dynamic", 1, seed=0, obstacle_tracks=3, action_lookahead=10)
+    core.reset()
+    assert core.frame_dim == 24 + 6 + 3 * 5 + 15
+    s, rows = core.sim, np.array([0])
+    stay, ahead = 2, 12  # (v, w) = (0, 0) and (0.22, 0); index = i_v * 5 + i_w
+    s.vel[0] = 0.0
+    s.disc_active[0] = False  # first the static map alone
+    # 0.486 m from the wall's inner face (y = 2) at 0.044 m per step: the gap is 0.222 m after
+    # 6 steps and 0.178 m after 7, under the 0.2 m collision distance.
+    s.pose[0] = (0.0, 1.514, math.pi / 2)
+    survival = core.held_action_survival(rows)[0]
+    assert survival[stay] == 1.0
+    assert survival[ahead] == pytest.approx(0.6)
+    # Half speed covers 0.22 m in 10 steps; full-speed tight turns (radius 0.147 m) curl away.
+    assert survival[7] == survival[10] == survival[14] == 1.0
+    # A disc 0.8 m ahead coming at 0.3 m/s (0.06 m per step), collision at 0.35 m centre
+    # distance: standing, the gap is 0.23 m after 7 steps, 0.17 after 8; driving at it (0.104 m
+    # per step together), 0.234 m after 4 and 0.13 after 5.
+    s.pose[0] = (0.0, 0.0, 0.0)
+    s.disc_pos[0] = [(0.8, 0.0), (0.0, -1.5), (-1.5, 0.0)]
+    s.disc_vel[0] = [(-0.3, 0.0), (0.0, 0.0), (0.0, 0.0)]
+    s.disc_active[0] = [True, False, False]
+    survival = core.held_action_survival(rows)[0]
+    assert survival[stay] == pytest.approx(0.7)
+    assert survival[ahead] == pytest.approx(0.4)
+    s.disc_active[0, 0] = False  # an untracked disc is not predicted
+    assert core.held_action_survival(rows)[0][stay] == 1.0
+    env = DecoNavEnv("env1-dynamic", obstacle_tracks=3, action_lookahead=10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+    with pytest.raises(Exception, match="action_lookahead"):
+        DecoNavEnv("env1-dynamic", action_lookahead=5, action_type="continuous")
+
+
 @pytest.mark.parametrize("reward", [{}, {"gamma": 0.99, "terminal_potential_zero": True}])
 def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
     """NavCore computes frames, potentials and rewards in compiled passes; here they are

@@ -14,8 +14,8 @@ from numba.core.registry import CPUDispatcher
 from deconav.precompile import precompile
 precompile()
 compiled = {}
-for name in ("deconav.sim.kernels", "deconav.envs.observe", "deconav.planners.astar",
-             "deconav.planners.rrt"):
+for name in ("deconav.sim.kernels", "deconav.envs.observe", "deconav.envs.lookahead",
+             "deconav.planners.astar", "deconav.planners.rrt"):
     for attr, fn in vars(importlib.import_module(name)).items():
         # Public kernels are the ones called from Python; private ones compile into them.
         if isinstance(fn, CPUDispatcher) and fn.__module__ == name and attr[0] != "_":

@@ -58,6 +58,9 @@ class PPOConfig:
     obstacle_tracks: int = 0
     """Observe the k nearest moving obstacles' positions and velocities, as a people tracker
     reports them (not the paper's observation; see :class:`~deconav.envs.core.EnvConfig`)."""
+    action_lookahead: int = 0
+    """Observe, for every discrete action, for how many of the next k steps it could be held
+    without a collision (map and tracked discs; not the paper's observation; 0 = off)."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

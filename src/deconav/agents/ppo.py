@@ -56,6 +56,8 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
     }
     if cfg.obstacle_tracks:
         opts["obstacle_tracks"] = cfg.obstacle_tracks
+    if cfg.action_lookahead:
+        opts["action_lookahead"] = cfg.action_lookahead
     if cfg.beams is not None:
         opts["beams"] = cfg.beams
     return opts

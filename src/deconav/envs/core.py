@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from deconav.envs.lookahead import held_action_survival
 from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
@@ -51,6 +52,12 @@ class EnvConfig:
     the disc's centre; ``seen`` = 1 for an active disc whose surface is within the lidar's range,
     else the row is zeros. Occlusion is ignored (a tracker that keeps a track behind another
     obstacle). A velocity cue a single lidar frame lacks; not the paper's observation; 0 = off."""
+    action_lookahead: int = 0
+    """Append, for every discrete action, for how long it could be held without a collision:
+    ``survived steps / H`` over the next H steps, the robot on the held action's arc and the
+    tracked discs (as ``obstacle_tracks``) at constant velocity (:mod:`deconav.envs.lookahead`,
+    a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
+    discrete actions only; 0 = off."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -80,6 +87,10 @@ def env_config(
         raise ConfigError(None, "frame_stack", "must be at least 1")
     if not isinstance(cfg.obstacle_tracks, int) or cfg.obstacle_tracks < 0:
         raise ConfigError(None, "obstacle_tracks", "must be a whole number >= 0")
+    if not isinstance(cfg.action_lookahead, int) or cfg.action_lookahead < 0:
+        raise ConfigError(None, "action_lookahead", "must be a whole number of steps >= 0")
+    if cfg.action_lookahead and cfg.action_type != "discrete":
+        raise ConfigError(None, "action_lookahead", "needs discrete actions (action_type)")
     if cfg.lidar_scale not in ("linear", "log"):
         raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
     return cfg
@@ -91,7 +102,8 @@ class NavCore:
     Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
     ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
     w / w_max, previous commanded v / v_max, previous commanded w / w_max]``, then the path
-    hint (1 value) and the obstacle tracks (5 per track) when switched on.
+    hint (1 value), the obstacle tracks (5 per track) and the held-action lookahead (1 per
+    action) when switched on.
     """
 
     #: Values per obstacle track: seen, x, y, vx, vy.
@@ -116,7 +128,11 @@ class NavCore:
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
         self.track_offset = world.lidar.beams + 6 + int(cfg.path_hint)
-        self.frame_dim = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
+        self.lookahead_offset = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
+        n_lookahead = (
+            len(cfg.linear_levels) * len(cfg.angular_levels) if cfg.action_lookahead else 0
+        )
+        self.frame_dim = self.lookahead_offset + n_lookahead
         # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
         speeds = [d.speed[1] for d in world.discs]
         self.track_speed = max([robot.v_max, *speeds])
@@ -199,7 +215,9 @@ class NavCore:
         if cfg.path_hint:
             frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
         if cfg.obstacle_tracks:
-            frame[:, self.track_offset :] = self.obstacle_tracks(rows)
+            frame[:, self.track_offset : self.lookahead_offset] = self.obstacle_tracks(rows)
+        if cfg.action_lookahead:
+            frame[:, self.lookahead_offset :] = self.held_action_survival(rows)
         return frame, phi
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
@@ -249,6 +267,20 @@ class NavCore:
         out[:, :m] *= out[:, :m, :1]  # rows of unseen discs are all zeros
         np.clip(out, -1.0, 1.0, out=out)
         return out.reshape(n, -1)
+
+    def held_action_survival(self, rows: np.ndarray) -> np.ndarray:
+        """``(len(rows), A)``: the share of :attr:`EnvConfig.action_lookahead` steps each
+        discrete action can be held before a collision (:mod:`deconav.envs.lookahead`)."""
+        s, robot = self.sim, self.world.robot
+        out = np.empty((len(rows), len(self.action_table)), dtype=np.float32)
+        seen = self.tracked_discs(rows)[1]
+        held_action_survival(
+            rows, s.pose, s.vel, self.action_table, self.config.action_lookahead,
+            self.world.episode.dt, robot.v_max, robot.w_max, s._dv, s._dw,
+            s.clear_field, s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius,
+            s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
+        )  # fmt: skip
+        return out
 
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
         """``(Phi_r, Phi_g, Phi_d)`` of the current state of ``rows``, ``(len(rows), 3)``."""

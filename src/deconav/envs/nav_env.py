@@ -18,8 +18,9 @@ class DecoNavEnv(gym.Env):
     oldest first): lidar ranges / range_max in [0, 1]; goal distance / map diagonal in [0, 1];
     heading error to the goal / pi in [-1, 1]; current v / v_max in [0, 1] and w / w_max in
     [-1, 1]; the previous command, normalised the same way. Options append the direction of
-    the shortest path (``path_hint``) and the nearest moving obstacles' positions and velocities
-    (``obstacle_tracks``), see :class:`~deconav.envs.core.EnvConfig`.
+    the shortest path (``path_hint``), the nearest moving obstacles' positions and velocities
+    (``obstacle_tracks``) and how long each action could be held without a collision
+    (``action_lookahead``), see :class:`~deconav.envs.core.EnvConfig`.
 
     **Action**: ``Discrete(15)`` by default, index = i_v * 5 + i_w over v in {0, 0.11, 0.22} m/s
     and w in {-1.5, -0.75, 0, 0.75, 1.5} rad/s; or with ``action_type="continuous"`` a
@@ -41,7 +42,7 @@ class DecoNavEnv(gym.Env):
             None takes the scenario's.
         **options: :class:`~deconav.envs.core.EnvConfig` fields (``action_type``,
             ``frame_stack``, ``beams``, ``linear_levels``, ``angular_levels``, ``path_hint``,
-            ``obstacle_tracks``, ``lidar_scale``).
+            ``obstacle_tracks``, ``action_lookahead``, ``lidar_scale``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
