@@ -229,7 +229,7 @@ def test_held_action_lookahead_against_hand_computed_collision_times():
     # 0.486 m from the wall's inner face (y = 2) at 0.044 m per step: the gap is 0.222 m after
     # 6 steps and 0.178 m after 7, under the 0.2 m collision distance.
     s.pose[0] = (0.0, 1.514, math.pi / 2)
-    survival = core.held_action_survival(rows)[0]
+    survival = core.action_survival(rows)[0]
     assert survival[stay] == 1.0
     assert survival[ahead] == pytest.approx(0.6)
     # Half speed covers 0.22 m in 10 steps; full-speed tight turns (radius 0.147 m) curl away.
@@ -241,11 +241,23 @@ def test_held_action_lookahead_against_hand_computed_collision_times():
     s.disc_pos[0] = [(0.8, 0.0), (0.0, -1.5), (-1.5, 0.0)]
     s.disc_vel[0] = [(-0.3, 0.0), (0.0, 0.0), (0.0, 0.0)]
     s.disc_active[0] = [True, False, False]
-    survival = core.held_action_survival(rows)[0]
+    survival = core.action_survival(rows)[0]
     assert survival[stay] == pytest.approx(0.7)
     assert survival[ahead] == pytest.approx(0.4)
     s.disc_active[0, 0] = False  # an untracked disc is not predicted
-    assert core.held_action_survival(rows)[0][stay] == 1.0
+    assert core.action_survival(rows)[0][stay] == 1.0
+    # With a switch after the first step, a step toward the wall has a way out (turn on the
+    # spot), and no action ever scores less than held throughout.
+    s.pose[0] = (0.0, 1.514, math.pi / 2)
+    core.config.lookahead_switch = True
+    assert core.action_survival(rows)[0][ahead] == 1.0
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        core.step(rng.integers(0, 15, 1))
+        core.config.lookahead_switch = False
+        held = core.action_survival(rows)
+        core.config.lookahead_switch = True
+        assert np.all(core.action_survival(rows) >= held)
     env = DecoNavEnv("env1-dynamic", obstacle_tracks=3, action_lookahead=10)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -61,6 +61,9 @@ class PPOConfig:
     action_lookahead: int = 0
     """Observe, for every discrete action, for how many of the next k steps it could be held
     without a collision (map and tracked discs; not the paper's observation; 0 = off)."""
+    lookahead_switch: bool = False
+    """With ``action_lookahead``: the best of all actions may follow each action's first step
+    (is there a way out after it?) instead of the same action held throughout."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

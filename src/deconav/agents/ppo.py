@@ -58,6 +58,7 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
         opts["obstacle_tracks"] = cfg.obstacle_tracks
     if cfg.action_lookahead:
         opts["action_lookahead"] = cfg.action_lookahead
+        opts["lookahead_switch"] = cfg.lookahead_switch
     if cfg.beams is not None:
         opts["beams"] = cfg.beams
     return opts

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from deconav.envs.lookahead import held_action_survival
+from deconav.envs.lookahead import action_survival
 from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
@@ -58,6 +58,10 @@ class EnvConfig:
     tracked discs (as ``obstacle_tracks``) at constant velocity (:mod:`deconav.envs.lookahead`,
     a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
     discrete actions only; 0 = off."""
+    lookahead_switch: bool = False
+    """With ``action_lookahead``: after each action's first step, the best of all actions may be
+    held for the rest of the horizon (is there a way out after this action?), instead of the
+    same action throughout."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -102,7 +106,7 @@ class NavCore:
     Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
     ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
     w / w_max, previous commanded v / v_max, previous commanded w / w_max]``, then the path
-    hint (1 value), the obstacle tracks (5 per track) and the held-action lookahead (1 per
+    hint (1 value), the obstacle tracks (5 per track) and the action lookahead (1 per
     action) when switched on.
     """
 
@@ -217,7 +221,7 @@ class NavCore:
         if cfg.obstacle_tracks:
             frame[:, self.track_offset : self.lookahead_offset] = self.obstacle_tracks(rows)
         if cfg.action_lookahead:
-            frame[:, self.lookahead_offset :] = self.held_action_survival(rows)
+            frame[:, self.lookahead_offset :] = self.action_survival(rows)
         return frame, phi
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
@@ -268,14 +272,14 @@ class NavCore:
         np.clip(out, -1.0, 1.0, out=out)
         return out.reshape(n, -1)
 
-    def held_action_survival(self, rows: np.ndarray) -> np.ndarray:
-        """``(len(rows), A)``: the share of :attr:`EnvConfig.action_lookahead` steps each
-        discrete action can be held before a collision (:mod:`deconav.envs.lookahead`)."""
-        s, robot = self.sim, self.world.robot
+    def action_survival(self, rows: np.ndarray) -> np.ndarray:
+        """``(len(rows), A)``: the share of the :attr:`EnvConfig.action_lookahead` steps the
+        robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`)."""
+        s, robot, cfg = self.sim, self.world.robot, self.config
         out = np.empty((len(rows), len(self.action_table)), dtype=np.float32)
         seen = self.tracked_discs(rows)[1]
-        held_action_survival(
-            rows, s.pose, s.vel, self.action_table, self.config.action_lookahead,
+        action_survival(
+            rows, s.pose, s.vel, self.action_table, cfg.action_lookahead, cfg.lookahead_switch,
             self.world.episode.dt, robot.v_max, robot.w_max, s._dv, s._dw,
             s.clear_field, s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius,
             s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
