@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from deconav.agents.ddpg import CHECKPOINT_FORMAT, DDPG_COLUMNS, MODEL_FORMAT, ddpg_config, train
+from deconav.agents.ddpg import CHECKPOINT_FORMAT, DDPG_COLUMNS, MODEL_FORMAT, train
+from deconav.agents.ddpg_config import ddpg_config
 from deconav.agents.policy import DDPGController, PolicyController, load_policy
 from deconav.cli import main as cli_main
 from deconav.envs import DecoNavEnv

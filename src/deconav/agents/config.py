@@ -202,7 +202,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
 
 def apply(cfg: PPOConfig, values: Mapping[str, Any], source: str | Path | None) -> PPOConfig:
     """``cfg`` with ``values`` set, each checked against the field's type (``cfg`` may be any
-    config dataclass, e.g. :class:`~deconav.agents.ddpg.DDPGConfig`)."""
+    config dataclass, e.g. :class:`~deconav.agents.ddpg_config.DDPGConfig`)."""
     fields = _FIELDS if type(cfg) is PPOConfig else {f.name: f for f in dataclasses.fields(cfg)}
     changes = {}
     for key, value in values.items():
@@ -293,9 +293,9 @@ def train_config(
 ) -> PPOConfig:
     """The configuration of a run: defaults, the variant's YAML, ``file``, then ``overrides``.
 
-    ``algo="ddpg"`` gives a :class:`~deconav.agents.ddpg.DDPGConfig` the same way."""
+    ``algo="ddpg"`` gives a :class:`~deconav.agents.ddpg_config.DDPGConfig` the same way."""
     if algo == "ddpg":
-        from deconav.agents.ddpg import ddpg_config
+        from deconav.agents.ddpg_config import ddpg_config
 
         return ddpg_config(file, overrides)
     shipped = variant_file(algo)

@@ -26,7 +26,6 @@ import collections
 import dataclasses
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +34,7 @@ import torch
 import yaml
 
 from deconav.agents import checkpoint as ckpt
-from deconav.agents.config import ACTIVATIONS, apply, read_yaml
+from deconav.agents.ddpg_config import DDPGConfig, ddpg_config, from_dict
 from deconav.agents.ppo import (
     TrainResult,
     _crossed,
@@ -52,7 +51,7 @@ from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
-from deconav.errors import ConfigError, DecoNavError
+from deconav.errors import DecoNavError
 from deconav.sim import set_sim_threads
 
 #: Written into DDPG files; see :mod:`deconav.agents.checkpoint`.
@@ -68,156 +67,6 @@ DDPG_COLUMNS = (
     "eval_success_rate", "eval_collision_rate", "eval_timeout_rate", "eval_return",
     "eval_path_length", "eval_path_ratio",
 )  # fmt: skip
-
-NOISES = ("normal", "ou", "none")
-
-
-@dataclass
-class DDPGConfig:
-    """Everything a DDPG run needs besides the scenario. One field per hyperparameter.
-
-    Defaults follow rl-baselines3-zoo's DDPG settings (Adam 1e-3, buffer 1e6, batch 256, tau
-    0.005, gamma 0.99, Gaussian noise 0.1, 10k random warm-up steps), with our PPO's 128-128
-    hidden layers and PPO-S's task (shaped reward, x 0.1); see ``docs/training.md``.
-    """
-
-    algo: str = "ddpg"
-    """Always ``ddpg`` (recorded in ``config.yaml`` and the model file)."""
-    total_steps: int = 300_000
-    """Environment steps to train for (summed over the parallel environments)."""
-    seed: int = 0
-    """Seeds the network initialisation, the noise, replay sampling and the training envs."""
-
-    # -- environment (the same fields, meanings and defaults as PPO-S) -------------------------
-    num_envs: int = 16
-    """Parallel environments in the batched vector env (one SB3 step steps all of them)."""
-    reward: str = "default"
-    """Reward preset: ``default`` (eq. 10 plus the shaping of eq. 11-14, as PPO-S) or ``base``."""
-    reward_options: dict = dataclasses.field(default_factory=dict)
-    """Overrides of reward fields, e.g. ``{c_progress: 5.0}``."""
-    frame_stack: int = 1
-    """Observation frames stacked (1 = the latest only)."""
-    beams: int | None = None
-    """Lidar beams fed to the networks; None keeps the scenario's (24 by default)."""
-    path_hint: bool = False
-    """Observe the direction of the shortest path to the goal (not the paper's observation)."""
-    lidar_scale: str = "linear"
-    """Lidar in the observation: ``linear`` or ``log``."""
-    obstacle_tracks: int = 0
-    """Observe the k nearest moving obstacles' positions and velocities (not the paper's)."""
-    reward_scale: float = 0.1
-    """Rewards are multiplied by this for learning (as PPO's): Q-values near unit size."""
-
-    # -- DDPG ----------------------------------------------------------------------------------
-    learning_rate: float = 1e-3
-    """Adam learning rate of the actor and the critic (constant)."""
-    buffer_size: int = 1_000_000
-    """Replay buffer capacity in transitions."""
-    learning_starts: int = 10_000
-    """Steps of uniformly random actions before the first update (fills the buffer)."""
-    batch_size: int = 256
-    """Transitions per gradient step."""
-    tau: float = 0.005
-    """Polyak coefficient of the target networks."""
-    gamma: float = 0.99
-    """Discount factor."""
-    train_freq: int = 1
-    """Update after every this many vector steps (``train_freq * num_envs`` transitions)."""
-    gradient_steps: int = 4
-    """Gradient steps per update. Updates per transition = gradient_steps / (train_freq *
-    num_envs): 0.25 with the defaults (see ``docs/training.md`` for why not 1)."""
-    action_noise: str = "normal"
-    """Exploration noise added to the actor's action in [-1, 1]: ``normal`` (Gaussian), ``ou``
-    (Ornstein-Uhlenbeck) or ``none``."""
-    noise_sigma: float = 0.15
-    """Standard deviation of the noise, per action dimension (actions span [-1, 1])."""
-    ou_theta: float = 0.15
-    """Mean-reversion rate of the Ornstein-Uhlenbeck noise."""
-
-    # -- networks ------------------------------------------------------------------------------
-    hidden_sizes: list = dataclasses.field(default_factory=lambda: [128, 128])
-    """Hidden layer widths of the actor and of the critic (as our PPO's)."""
-    activation: str = "relu"
-    """Hidden activation (SB3's DDPG default ``relu``; ``tanh`` or ``elu`` also work)."""
-
-    # -- logging, evaluation, checkpoints ------------------------------------------------------
-    log_every: int = 10_000
-    """Write a ``metrics.csv`` row every this many steps."""
-    eval_every: int = 50_000
-    """Evaluate the deterministic policy every this many steps (0 = only at the end)."""
-    eval_episodes: int = 100
-    """Held-out seeded episodes per evaluation (the same set every time)."""
-    eval_seed: int = 1_000_000
-    """First seed of the evaluation episodes."""
-    checkpoint_every: int = 100_000
-    """Write a resumable checkpoint every this many steps (and on Ctrl-C and at the end). It
-    holds the filled part of the replay buffer: about 260 bytes per transition at 24 beams."""
-    tensorboard: bool = True
-    """Write TensorBoard events next to ``metrics.csv``."""
-    sim_threads: int = 1
-    """Threads of the simulator's compiled step (as PPO's ``sim_threads``)."""
-
-    @property
-    def action_type(self) -> str:
-        """DDPG acts on the continuous action space (read by :func:`~deconav.agents.ppo.env_options`)."""
-        return "continuous"
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-
-def validate(cfg: DDPGConfig, source: str | Path | None = None) -> DDPGConfig:
-    """Range checks that single fields cannot do alone."""
-    checks = [
-        (cfg.algo == "ddpg", "algo", "must be ddpg"),
-        (cfg.total_steps > 0, "total_steps", "must be positive"),
-        (cfg.num_envs >= 1, "num_envs", "must be at least 1"),
-        (cfg.learning_rate > 0, "learning_rate", "must be positive"),
-        (cfg.buffer_size >= cfg.num_envs, "buffer_size", "must be at least num_envs"),
-        (cfg.learning_starts >= cfg.batch_size, "learning_starts", "must be at least batch_size"),
-        (cfg.batch_size >= 1, "batch_size", "must be at least 1"),
-        (0.0 < cfg.tau <= 1.0, "tau", "must be in (0, 1]"),
-        (0.0 < cfg.gamma <= 1.0, "gamma", "must be in (0, 1]"),
-        (cfg.train_freq >= 1, "train_freq", "must be at least 1"),
-        (cfg.gradient_steps >= 1, "gradient_steps", "must be at least 1"),
-        (cfg.action_noise in NOISES, "action_noise", f"use one of {', '.join(NOISES)}"),
-        (cfg.noise_sigma >= 0, "noise_sigma", "must be non-negative"),
-        (cfg.activation in ACTIVATIONS, "activation", f"use one of {', '.join(ACTIVATIONS)}"),
-        (len(cfg.hidden_sizes) >= 1, "hidden_sizes", "needs at least one layer"),
-        (cfg.log_every >= 1, "log_every", "must be at least 1"),
-        (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
-        (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
-    ]
-    for ok, key, problem in checks:
-        if not ok:
-            raise ConfigError(source, key, problem)
-    return cfg
-
-
-def config_file() -> Path:
-    """The shipped ``configs/ddpg.yaml``."""
-    from importlib import resources
-
-    return Path(str(resources.files("deconav.agents") / "configs" / "ddpg.yaml"))
-
-
-def ddpg_config(file: str | Path | None = None, overrides: dict | None = None) -> DDPGConfig:
-    """Defaults, ``configs/ddpg.yaml``, ``file``, then ``overrides`` (strictly checked)."""
-    shipped = config_file()
-    cfg = apply(DDPGConfig(), read_yaml(shipped), shipped)
-    if file is not None:
-        values = read_yaml(file)
-        if "algo" in values and values["algo"] != "ddpg":
-            raise ConfigError(file, "algo", f"is {values['algo']!r} but --algo is 'ddpg'")
-        cfg = apply(cfg, values, file)
-    if overrides:
-        cfg = apply(cfg, overrides, "--set")
-    return validate(cfg, file)
-
-
-def from_dict(values: dict[str, Any], source: str | Path) -> DDPGConfig:
-    """A config saved by a run (``config.yaml``, a model or a checkpoint), checked."""
-    return validate(apply(DDPGConfig(), values, source), source)
 
 
 def is_ddpg_run(path: str | Path) -> bool:

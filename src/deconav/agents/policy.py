@@ -122,12 +122,12 @@ class DDPGController:
     """
 
     def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
-        from deconav.agents import ddpg
+        from deconav.agents import ddpg, ddpg_config
 
         torch.set_num_threads(1)
         self.path = model_path(path)
         saved = ckpt.load(self.path, ddpg.MODEL_FORMAT)
-        self.config = ddpg.from_dict(saved["config"], self.path)
+        self.config = ddpg_config.from_dict(saved["config"], self.path)
         self.scenario: str = saved["scenario"]
         self.obs_dim = int(saved["obs_dim"])
         self.name = f"ddpg ({self.path})"

@@ -56,7 +56,7 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
     }
     if cfg.obstacle_tracks:
         opts["obstacle_tracks"] = cfg.obstacle_tracks
-    if cfg.action_lookahead:
+    if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config
         opts["action_lookahead"] = cfg.action_lookahead
         opts["lookahead_switch"] = cfg.lookahead_switch
     if cfg.beams is not None:
