@@ -40,3 +40,24 @@ def test_pretrained_ppo_s_does_what_its_record_says():
     ev = evaluate("env1-static", str(d), episodes=200, seed=0)
     assert ev.summary()["success_rate"] >= recorded - 0.05
     assert recorded >= 0.9
+
+
+@pytest.mark.parametrize("scenario", ["env1-dynamic", "env2-dynamic"])
+def test_lookahead_models_are_traceable_and_see_what_their_config_says(scenario):
+    d = MODELS / scenario / "ppo-sca-lookahead"
+    info = json.loads((d / "info.json").read_text())
+    assert info["scenario"] == scenario and info["seed"] == 0 and len(info["commit"]) == 40
+    assert "--set action_lookahead=10" in info["train_command"]
+    assert json.loads((d / "eval.json").read_text())["episodes"] == 1000
+    policy = load_policy(d)
+    assert policy.env_options()["action_lookahead"] == 10
+
+
+def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
+    """The policy alone (no shield) above 90 % on env1-dynamic: re-measured on the first 200
+    episodes of its recorded 1000-episode suite."""
+    d = MODELS / "env1-dynamic" / "ppo-sca-lookahead"
+    recorded = json.loads((d / "eval.json").read_text())["success_rate"]
+    assert recorded >= 0.9
+    ev = evaluate("env1-dynamic", str(d), episodes=200, seed=0)
+    assert ev.summary()["success_rate"] >= recorded - 0.05
