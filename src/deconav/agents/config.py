@@ -277,10 +277,15 @@ def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
         (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
         (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
     ]
+    raise_first_failed(checks, source)
+    return cfg
+
+
+def raise_first_failed(checks: list[tuple[bool, str, str]], source: str | Path | None) -> None:
+    """Raise a :class:`ConfigError` for the first ``(ok, field, problem)`` that is not ok."""
     for ok, key, problem in checks:
         if not ok:
             raise ConfigError(source, key, problem)
-    return cfg
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from deconav.agents.config import ACTIVATIONS, apply, read_yaml
+from deconav.agents.config import ACTIVATIONS, apply, raise_first_failed, read_yaml
 from deconav.errors import ConfigError
 
 #: Exploration noises of :attr:`DDPGConfig.action_noise`.
@@ -137,9 +137,7 @@ def validate(cfg: DDPGConfig, source: str | Path | None = None) -> DDPGConfig:
         (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
         (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
     ]
-    for ok, key, problem in checks:
-        if not ok:
-            raise ConfigError(source, key, problem)
+    raise_first_failed(checks, source)
     return cfg
 
 

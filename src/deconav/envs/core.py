@@ -218,10 +218,13 @@ class NavCore:
         )  # fmt: skip
         if cfg.path_hint:
             frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
+        tracked = self.tracked_discs(rows) if cfg.obstacle_tracks or cfg.action_lookahead else None
         if cfg.obstacle_tracks:
-            frame[:, self.track_offset : self.lookahead_offset] = self.obstacle_tracks(rows)
+            frame[:, self.track_offset : self.lookahead_offset] = self.obstacle_tracks(
+                rows, tracked
+            )
         if cfg.action_lookahead:
-            frame[:, self.lookahead_offset :] = self.action_survival(rows)
+            frame[:, self.lookahead_offset :] = self.action_survival(rows, tracked[1])
         return frame, phi
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
@@ -244,8 +247,11 @@ class NavCore:
         surface = np.hypot(rel[..., 0], rel[..., 1]) - s.disc_radius
         return surface, s.disc_active[rows] & (surface <= self.world.lidar.range_max)
 
-    def obstacle_tracks(self, rows: np.ndarray | slice) -> np.ndarray:
-        """The ``(n, 5 k)`` track values of :attr:`EnvConfig.obstacle_tracks`, nearest first."""
+    def obstacle_tracks(
+        self, rows: np.ndarray | slice, tracked: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """The ``(n, 5 k)`` track values of :attr:`EnvConfig.obstacle_tracks`, nearest first;
+        ``tracked`` is :meth:`tracked_discs` of ``rows`` if already at hand."""
         k = self.config.obstacle_tracks
         s = self.sim
         pose = s.pose[rows]
@@ -260,7 +266,7 @@ class NavCore:
         # World frame to robot frame: rotate by -theta.
         x, y = c * rel[..., 0] + sn * rel[..., 1], -sn * rel[..., 0] + c * rel[..., 1]
         vx, vy = c * vel[..., 0] + sn * vel[..., 1], -sn * vel[..., 0] + c * vel[..., 1]
-        surface, seen = self.tracked_discs(rows)
+        surface, seen = self.tracked_discs(rows) if tracked is None else tracked
         order = np.argsort(np.where(seen, surface, np.inf), axis=1, kind="stable")[:, :k]
         m = order.shape[1]
         pick = np.take_along_axis
@@ -272,15 +278,17 @@ class NavCore:
         np.clip(out, -1.0, 1.0, out=out)
         return out.reshape(n, -1)
 
-    def action_survival(self, rows: np.ndarray) -> np.ndarray:
+    def action_survival(self, rows: np.ndarray, seen: np.ndarray | None = None) -> np.ndarray:
         """``(len(rows), A)``: the share of the :attr:`EnvConfig.action_lookahead` steps the
-        robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`)."""
+        robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`); ``seen``
+        is the tracker's flags of ``rows`` (:meth:`tracked_discs`) if already at hand."""
         s, robot, cfg = self.sim, self.world.robot, self.config
         out = np.empty((len(rows), len(self.action_table)), dtype=np.float32)
-        seen = self.tracked_discs(rows)[1]
+        if seen is None:
+            seen = self.tracked_discs(rows)[1]
         action_survival(
             rows, s.pose, s.vel, self.action_table, cfg.action_lookahead, cfg.lookahead_switch,
-            self.world.episode.dt, robot.v_max, robot.w_max, s._dv, s._dw,
+            self.world.episode.dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max,
             s.clear_field, s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius,
             s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
         )  # fmt: skip

@@ -141,8 +141,8 @@ class BatchSim:
         self._act = np.zeros((n, b), dtype=np.int64)
 
         dt = ep.dt
-        self._dv = robot.accel_max * dt if math.isfinite(robot.accel_max) else 1e9
-        self._dw = robot.alpha_max * dt if math.isfinite(robot.alpha_max) else 1e9
+        self.dv_max = robot.accel_max * dt if math.isfinite(robot.accel_max) else 1e9
+        self.dw_max = robot.alpha_max * dt if math.isfinite(robot.alpha_max) else 1e9
         self.seed(seed)
 
     # -- setup ---------------------------------------------------------------------------------
@@ -264,7 +264,7 @@ class BatchSim:
             1 if self._serial else _chunks(len(self.pose)), np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
-            r.v_max, r.w_max, self._dv, self._dw, ep.dt, r.collision_radius, ep.goal_tolerance,
+            r.v_max, r.w_max, self.dv_max, self.dw_max, ep.dt, r.collision_radius, ep.goal_tolerance,
             ep.max_steps,
             self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
             self.disc_speed, self.disc_kind, self.disc_radius, self.disc_wp, self.disc_wp_count,
