@@ -12,7 +12,8 @@ nearest obstacle is classified:
 - ``disc ran in``: a disc that came at the robot faster than the robot moved toward it (from the
   side or behind: a robot that cannot reverse can only avoid these early).
 
-Prints the counts and shares, and where the disc was (ahead: within 60 degrees of the heading).
+Prints the counts and shares, where the disc was (ahead: within 60 degrees of the heading) and
+the hit disc's motion (patrol, bounce, wander).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 from deconav.agents.policy import load_policy
 from deconav.envs.core import COLLISION, RUNNING, NavCore
 from deconav.sim.kernels import clearance_many
+from deconav.sim.world import MOTIONS
 
 
 def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 0) -> dict:
@@ -38,6 +40,7 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
     ox, oy = sim.origin
     running = np.ones(episodes, dtype=bool)
     counts = {"static": 0, "robot drove in": 0, "disc ran in": 0}
+    by_motion = {MOTIONS[k]: 0 for k in sorted(set(sim.disc_kind.tolist()))}
     ahead = 0
     n_coll = n_done = 0
     while running.any():
@@ -59,6 +62,7 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
             robot_in = sim.vel[i, 0] * (math.cos(th) * u[0] + math.sin(th) * u[1])
             disc_in = -float(sim.disc_vel[i, active[m]] @ u)
             counts["robot drove in" if robot_in >= disc_in else "disc ran in"] += 1
+            by_motion[MOTIONS[sim.disc_kind[active[m]]]] += 1
             bearing = math.atan2(u[1], u[0]) - th
             if abs((bearing + math.pi) % (2 * math.pi) - math.pi) <= math.radians(60):
                 ahead += 1
@@ -74,6 +78,7 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
         "causes": counts,
         "shares": {k: (v / n_coll if n_coll else 0.0) for k, v in counts.items()},
         "disc_ahead_share": ahead / discs if discs else 0.0,
+        "disc_collisions_by_motion": by_motion,
     }
 
 

@@ -266,6 +266,55 @@ def test_held_action_lookahead_against_hand_computed_collision_times():
         DecoNavEnv("env1-dynamic", action_lookahead=5, action_type="continuous")
 
 
+def test_turnback_lookahead_against_hand_computed_collision_times():
+    """A disc walking away may turn back: the cautious columns see it, the prediction does not."""
+    from deconav.envs.core import NavCore
+
+    core = NavCore(
+        "env1-dynamic", 1, seed=0, obstacle_tracks=3, action_lookahead=10, lookahead_turnback=True
+    )
+    core.reset()
+    assert core.frame_dim == 24 + 6 + 3 * 5 + 2 * 15
+    s, rows = core.sim, np.array([0])
+    stay, ahead, n_act = 2, 12, 15
+    s.vel[0] = 0.0
+    # Robot at the origin facing +x, a disc 0.8 m behind it walking away at 0.3 m/s. Turned back
+    # at once it closes 0.06 m per step: centre distance 0.32 m < 0.35 m after 8 steps, so 7
+    # survived standing; driving away at 0.044 m per step it closes 0.016 m per step, which
+    # takes 28 steps, more than the horizon. Constant velocity: never a collision.
+    s.pose[0] = (0.0, 0.0, 0.0)
+    s.disc_pos[0] = [(-0.8, 0.0), (0.0, -1.5), (-1.5, 0.0)]
+    s.disc_vel[0] = [(-0.3, 0.0), (0.0, 0.0), (0.0, 0.0)]
+    s.disc_active[0] = [True, False, False]
+    survival = core.action_survival(rows)[0]
+    assert survival[stay] == survival[ahead] == 1.0
+    assert survival[n_act + stay] == pytest.approx(0.7)
+    assert survival[n_act + ahead] == 1.0
+    # Coming at the robot (0.8 m ahead, 0.3 m/s) both agree: the prediction is in the set.
+    s.disc_pos[0, 0] = (0.8, 0.0)
+    survival = core.action_survival(rows)[0]
+    assert survival[stay] == survival[n_act + stay] == pytest.approx(0.7)
+    assert survival[ahead] == survival[n_act + ahead] == pytest.approx(0.4)
+    # On random states, with and without the switch: the first columns are the plain lookahead's,
+    # and the cautious ones never exceed them.
+    plain = NavCore("env1-dynamic", 1, seed=0, obstacle_tracks=3, action_lookahead=10)
+    plain.reset()  # as many resets as core: the same episodes follow
+    rng = np.random.default_rng(1)
+    for switch in (False, True):
+        core.reset()
+        plain.reset()
+        core.config.lookahead_switch = plain.config.lookahead_switch = switch
+        for _ in range(40):
+            a = rng.integers(0, 15, 1)
+            core.step(a)
+            plain.step(a)
+            both = core.action_survival(rows)[0]
+            np.testing.assert_array_equal(both[:n_act], plain.action_survival(rows)[0])
+            assert np.all(both[n_act:] <= both[:n_act])
+    with pytest.raises(Exception, match="lookahead_turnback"):
+        DecoNavEnv("env1-dynamic", lookahead_turnback=True)
+
+
 @pytest.mark.parametrize("reward", [{}, {"gamma": 0.99, "terminal_potential_zero": True}])
 def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
     """NavCore computes frames, potentials and rewards in compiled passes; here they are

@@ -64,6 +64,9 @@ class PPOConfig:
     lookahead_switch: bool = False
     """With ``action_lookahead``: the best of all actions may follow each action's first step
     (is there a way out after it?) instead of the same action held throughout."""
+    lookahead_turnback: bool = False
+    """With ``action_lookahead``: also observe each action's survival if the tracked discs may
+    turn back at any moment (a cautious second prediction)."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

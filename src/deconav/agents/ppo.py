@@ -59,6 +59,8 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
     if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config
         opts["action_lookahead"] = cfg.action_lookahead
         opts["lookahead_switch"] = cfg.lookahead_switch
+        if cfg.lookahead_turnback:  # only when on: models saved before it load unchanged
+            opts["lookahead_turnback"] = True
     if cfg.beams is not None:
         opts["beams"] = cfg.beams
     return opts

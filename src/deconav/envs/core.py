@@ -62,6 +62,10 @@ class EnvConfig:
     """With ``action_lookahead``: after each action's first step, the best of all actions may be
     held for the rest of the horizon (is there a way out after this action?), instead of the
     same action throughout."""
+    lookahead_turnback: bool = False
+    """With ``action_lookahead``: append a second value per action, the same survival if every
+    tracked disc may turn back at any moment of the horizon (anywhere between ``p - u t`` and
+    ``p + u t``): the caution a constant-velocity prediction lacks where workers reverse."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -95,6 +99,8 @@ def env_config(
         raise ConfigError(None, "action_lookahead", "must be a whole number of steps >= 0")
     if cfg.action_lookahead and cfg.action_type != "discrete":
         raise ConfigError(None, "action_lookahead", "needs discrete actions (action_type)")
+    if cfg.lookahead_turnback and not cfg.action_lookahead:
+        raise ConfigError(None, "lookahead_turnback", "needs action_lookahead > 0")
     if cfg.lidar_scale not in ("linear", "log"):
         raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
     return cfg
@@ -134,7 +140,9 @@ class NavCore:
         self.track_offset = world.lidar.beams + 6 + int(cfg.path_hint)
         self.lookahead_offset = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
         n_lookahead = (
-            len(cfg.linear_levels) * len(cfg.angular_levels) if cfg.action_lookahead else 0
+            len(cfg.linear_levels) * len(cfg.angular_levels) * (1 + int(cfg.lookahead_turnback))
+            if cfg.action_lookahead
+            else 0
         )
         self.frame_dim = self.lookahead_offset + n_lookahead
         # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
@@ -280,15 +288,17 @@ class NavCore:
 
     def action_survival(self, rows: np.ndarray, seen: np.ndarray | None = None) -> np.ndarray:
         """``(len(rows), A)``: the share of the :attr:`EnvConfig.action_lookahead` steps the
-        robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`); ``seen``
-        is the tracker's flags of ``rows`` (:meth:`tracked_discs`) if already at hand."""
+        robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`), then as
+        many again if discs may turn back (``lookahead_turnback``); ``seen`` is the tracker's
+        flags of ``rows`` (:meth:`tracked_discs`) if already at hand."""
         s, robot, cfg = self.sim, self.world.robot, self.config
-        out = np.empty((len(rows), len(self.action_table)), dtype=np.float32)
+        n_act = len(self.action_table) * (1 + int(cfg.lookahead_turnback))
+        out = np.empty((len(rows), n_act), dtype=np.float32)
         if seen is None:
             seen = self.tracked_discs(rows)[1]
         action_survival(
             rows, s.pose, s.vel, self.action_table, cfg.action_lookahead, cfg.lookahead_switch,
-            self.world.episode.dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max,
+            cfg.lookahead_turnback, self.world.episode.dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max,
             s.clear_field, s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius,
             s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
         )  # fmt: skip

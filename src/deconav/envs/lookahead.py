@@ -8,6 +8,7 @@
         --> survived_a = steps before the robot comes within the collision distance of the map
             or of a disc (H if never), the best over the continuations
     observation += [survived_a / H for every a]
+    with turnback: observation += the same, if every tracked disc may turn back at any moment
 
 Holding each velocity is what a dynamic-window planner (Fox, Burgard and Thrun, "The dynamic
 window approach to collision avoidance", 1997) checks before it scores it, here against the discs'
@@ -18,6 +19,13 @@ the tracker of ``obstacle_tracks`` (discs active and within lidar range, occlusi
 the static map's clearance field, so like ``path_hint`` it is a map-based cue, not the paper's
 observation. Cost: ``A * H`` arc steps per environment and step (up to ``A * A * H`` with
 ``switch``; a continuation that survives the whole horizon ends the search for its action).
+
+A constant-velocity prediction is wrong exactly where it matters most: a worker who turns back at
+the end of a route, or a cart off a wall, closes on a robot that was following or passing behind
+it, faster than the robot (0.22 m/s) can get away. ``turnback`` adds a second, cautious number per
+action: the survival if each tracked disc may reverse at any moment of the horizon, so that it
+may be anywhere between ``p - u t`` and ``p + u t`` (a set that contains the prediction, so this
+number is never the larger). The policy gets both and learns how much caution pays.
 """
 
 from __future__ import annotations
@@ -46,25 +54,37 @@ def _arc_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
 
 
 @njit(cache=True)
-def _clear(x, y, t, dt, clear, ox, oy, inv_res, collision_radius, i, k, disc_pos, disc_vel,
-           disc_radius, seen):  # fmt: skip
-    """True if the robot at (x, y) after t steps is clear of the map and the predicted discs."""
+def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_radius, seen):
+    """Clearance of the robot at (x, y) after t steps: ``(on the prediction, if discs may turn
+    back)``. A disc that keeps its velocity u is at p + u t dt; one that may turn back at any
+    moment is anywhere on the segment from p - u t dt to p + u t dt (the union over the moments)."""
     gap = _clearance_at(clear, ox, oy, inv_res, x, y)
+    gap_back = gap
+    span = dt * t
     for m in range(disc_pos.shape[1]):
         if seen[k, m]:
-            cx = disc_pos[i, m, 0] + disc_vel[i, m, 0] * dt * t
-            cy = disc_pos[i, m, 1] + disc_vel[i, m, 1] * dt * t
-            gap = min(gap, math.hypot(x - cx, y - cy) - disc_radius[m])
-    return gap >= collision_radius
+            px = disc_pos[i, m, 0]
+            py = disc_pos[i, m, 1]
+            ux = disc_vel[i, m, 0]
+            uy = disc_vel[i, m, 1]
+            r = disc_radius[m]
+            gap = min(gap, math.hypot(x - px - ux * span, y - py - uy * span) - r)
+            uu = ux * ux + uy * uy
+            tau = 0.0
+            if uu > 1e-18:  # nearest point of the segment: p + u tau, |tau| <= span
+                tau = min(max(((x - px) * ux + (y - py) * uy) / uu, -span), span)
+            gap_back = min(gap_back, math.hypot(x - px - ux * tau, y - py - uy * tau) - r)
+    return gap, gap_back
 
 
 @njit(cache=True)
 def action_survival(
-    rows, pose, vel, actions, horizon, switch, dt, v_max, w_max, dv_max, dw_max,
+    rows, pose, vel, actions, horizon, switch, turnback, dt, v_max, w_max, dv_max, dw_max,
     clear, ox, oy, inv_res, collision_radius, disc_pos, disc_vel, disc_radius, seen, out,
 ):  # fmt: skip
     """Write ``survived / horizon`` of every action (columns) for environments ``rows`` into
-    row k of ``out``; ``seen[k, m]`` says whether disc m is tracked for row k."""
+    row k of ``out``; ``seen[k, m]`` says whether disc m is tracked for row k. With ``turnback``
+    the columns ``A..2A-1`` are the same if every tracked disc may turn back at any moment."""
     n_act = actions.shape[0]
     for k in range(rows.shape[0]):
         i = rows[k]
@@ -74,23 +94,37 @@ def action_survival(
                 actions[a, 0], actions[a, 1], dt, v_max, w_max, dv_max, dw_max,
             )  # fmt: skip
             best = 0
-            if horizon >= 1 and _clear(x1, y1, 1, dt, clear, ox, oy, inv_res, collision_radius,
-                                       i, k, disc_pos, disc_vel, disc_radius, seen):  # fmt: skip
-                best = 1
+            best_back = 0
+            if horizon >= 1:
+                g, gb = _gaps(x1, y1, 1, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel,
+                              disc_radius, seen)  # fmt: skip
+                if g >= collision_radius:
+                    best = 1
+                    if gb >= collision_radius:
+                        best_back = 1
+            if best == 1:
                 for j in range(n_act if switch else 1):
                     c = (a + j) % n_act  # a itself first
                     x, y, th, v, w = x1, y1, th1, v1, w1
                     survived = 1
+                    survived_back = best_back  # 0 or 1: clear after the first step or not
                     for t in range(2, horizon + 1):
                         x, y, th, v, w = _arc_step(
                             x, y, th, v, w, actions[c, 0], actions[c, 1],
                             dt, v_max, w_max, dv_max, dw_max,
                         )  # fmt: skip
-                        if not _clear(x, y, t, dt, clear, ox, oy, inv_res, collision_radius,
-                                      i, k, disc_pos, disc_vel, disc_radius, seen):  # fmt: skip
+                        g, gb = _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos,
+                                      disc_vel, disc_radius, seen)  # fmt: skip
+                        if g < collision_radius:
                             break
                         survived = t
+                        # The turn-back set holds the prediction: it fails no later.
+                        if survived_back == t - 1 and gb >= collision_radius:
+                            survived_back = t
                     best = max(best, survived)
-                    if best == horizon:
+                    best_back = max(best_back, survived_back)
+                    if (best_back if turnback else best) == horizon:
                         break
             out[k, a] = best / horizon
+            if turnback:
+                out[k, n_act + a] = best_back / horizon
