@@ -215,6 +215,23 @@ def test_obstacle_tracks_reach_the_policy_and_static_scenes_give_zeros():
         DecoNavEnv("env1-static", obstacle_tracks=-1)
 
 
+def test_map_pose_observation_by_hand():
+    """env2 spans [-2.6, 2.6] m both ways: (1.3, -2.6) at 90 degrees is (0.5, -1, 0, 1)."""
+    from deconav.envs.core import NavCore
+
+    core = NavCore("env2-dynamic", 2, seed=0, map_pose=True, path_hint=True, obstacle_tracks=1)
+    core.reset()
+    b = core.world.lidar.beams
+    assert (core.pose_offset, core.track_offset, core.frame_dim) == (b + 7, b + 11, b + 16)
+    core.sim.pose[1] = (1.3, -2.6, math.pi / 2)
+    frame = core._observe(np.array([1]))[0][0]
+    np.testing.assert_allclose(frame[b + 7 : b + 11], [0.5, -1.0, 0.0, 1.0], atol=1e-6)
+    env = DecoNavEnv("env2-dynamic", map_pose=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, skip_render_check=True)
+
+
 def test_held_action_lookahead_against_hand_computed_collision_times():
     """Wall and disc ahead at known distances: the steps each action survives, by hand."""
     from deconav.envs.core import NavCore

@@ -55,6 +55,9 @@ class PPOConfig:
     paper's observation)."""
     lidar_scale: str = "linear"
     """Lidar in the observation: ``linear`` (r / r_max) or ``log`` (finer near obstacles)."""
+    map_pose: bool = False
+    """Observe the robot's pose on the map (x, y, cos and sin of the heading), as a localiser on
+    the known floor plan gives it (not the paper's observation)."""
     obstacle_tracks: int = 0
     """Observe the k nearest moving obstacles' positions and velocities, as a people tracker
     reports them (not the paper's observation; see :class:`~deconav.envs.core.EnvConfig`)."""

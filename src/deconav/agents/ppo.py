@@ -54,6 +54,8 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
         "lidar_scale": cfg.lidar_scale,
         "path_hint": cfg.path_hint,
     }
+    if getattr(cfg, "map_pose", False):  # only when on: models saved before it load unchanged
+        opts["map_pose"] = True
     if cfg.obstacle_tracks:
         opts["obstacle_tracks"] = cfg.obstacle_tracks
     if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config

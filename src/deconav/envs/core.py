@@ -45,6 +45,11 @@ class EnvConfig:
     """Append the direction of the shortest drivable path to the goal (the downhill direction of
     the static map's geodesic distance, relative to the heading, / pi): what a global planner
     gives a local one. Not the paper's observation; off by default."""
+    map_pose: bool = False
+    """Append the robot's pose on the map, as a localiser (AMCL) on the known floor plan gives
+    it: ``[x, y]`` relative to the map's centre over its half-size, and ``cos, sin`` of the
+    heading, each in [-1, 1]. Lets a policy learn where things happen in its scene (where the
+    workers turn, which passages they cross); not the paper's observation; off by default."""
     obstacle_tracks: int = 0
     """Append the k nearest moving obstacles as a people/cart tracker reports them, nearest
     first: ``[seen, x / range_max, y / range_max, vx / track_speed, vy / track_speed]`` each, in
@@ -112,8 +117,8 @@ class NavCore:
     Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
     ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
     w / w_max, previous commanded v / v_max, previous commanded w / w_max]``, then the path
-    hint (1 value), the obstacle tracks (5 per track) and the action lookahead (1 per
-    action) when switched on.
+    hint (1 value), the map pose (4), the obstacle tracks (5 per track) and the action
+    lookahead (1 or 2 per action) when switched on.
     """
 
     #: Values per obstacle track: seen, x, y, vx, vy.
@@ -137,7 +142,8 @@ class NavCore:
         self.num_envs = num_envs
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
-        self.track_offset = world.lidar.beams + 6 + int(cfg.path_hint)
+        self.pose_offset = world.lidar.beams + 6 + int(cfg.path_hint)
+        self.track_offset = self.pose_offset + 4 * int(cfg.map_pose)
         self.lookahead_offset = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
         n_lookahead = (
             len(cfg.linear_levels) * len(cfg.angular_levels) * (1 + int(cfg.lookahead_turnback))
@@ -151,6 +157,8 @@ class NavCore:
         self.obs_dim = self.frame_dim * cfg.frame_stack
         x0, x1, y0, y1 = world.grid.extent
         self.goal_scale = math.hypot(x1 - x0, y1 - y0)
+        self.map_centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+        self.map_half_size = np.array([(x1 - x0) / 2, (y1 - y0) / 2])
 
         if cfg.action_type == "discrete":
             lv = np.asarray(cfg.linear_levels, dtype=np.float64)
@@ -165,6 +173,8 @@ class NavCore:
         low[[b + 1, b + 3, b + 5]] = -1.0  # heading error, w, previous w
         if cfg.path_hint:
             low[b + 6] = -1.0
+        if cfg.map_pose:
+            low[self.pose_offset : self.pose_offset + 4] = -1.0
         for k in range(cfg.obstacle_tracks):  # x, y, vx, vy of each track
             j = self.track_offset + self.TRACK_VALUES * k
             low[j + 1 : j + 5] = -1.0
@@ -226,6 +236,12 @@ class NavCore:
         )  # fmt: skip
         if cfg.path_hint:
             frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
+        if cfg.map_pose:
+            pose = sim.pose[rows]
+            j = self.pose_offset
+            frame[:, j : j + 2] = np.clip((pose[:, :2] - self.map_centre) / self.map_half_size, -1, 1)
+            frame[:, j + 2] = np.cos(pose[:, 2])
+            frame[:, j + 3] = np.sin(pose[:, 2])
         tracked = self.tracked_discs(rows) if cfg.obstacle_tracks or cfg.action_lookahead else None
         if cfg.obstacle_tracks:
             frame[:, self.track_offset : self.lookahead_offset] = self.obstacle_tracks(
