@@ -47,10 +47,14 @@ def test_lookahead_models_are_traceable_and_see_what_their_config_says(scenario)
     d = MODELS / scenario / "ppo-sca-lookahead"
     info = json.loads((d / "info.json").read_text())
     assert info["scenario"] == scenario and info["seed"] == 0 and len(info["commit"]) == 40
-    assert "--set action_lookahead=10" in info["train_command"]
+    horizon = {"env1-dynamic": 10, "env2-dynamic": 20}[scenario]
+    assert f"--set action_lookahead={horizon}" in info["train_command"]
     assert json.loads((d / "eval.json").read_text())["episodes"] == 1000
-    policy = load_policy(d)
-    assert policy.env_options()["action_lookahead"] == 10
+    options = load_policy(d).env_options()
+    assert options["action_lookahead"] == horizon
+    assert options.get("lookahead_turnback", False) == (
+        "lookahead_turnback" in info["train_command"]
+    )
 
 
 def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():

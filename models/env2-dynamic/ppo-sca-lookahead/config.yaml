@@ -11,8 +11,9 @@ beams: 72
 path_hint: true
 lidar_scale: linear
 obstacle_tracks: 3
-action_lookahead: 10
+action_lookahead: 20
 lookahead_switch: true
+lookahead_turnback: true
 n_steps: 128
 gamma: 0.99
 gae_lambda: 0.95

@@ -239,7 +239,9 @@ class NavCore:
         if cfg.map_pose:
             pose = sim.pose[rows]
             j = self.pose_offset
-            frame[:, j : j + 2] = np.clip((pose[:, :2] - self.map_centre) / self.map_half_size, -1, 1)
+            frame[:, j : j + 2] = np.clip(
+                (pose[:, :2] - self.map_centre) / self.map_half_size, -1, 1
+            )
             frame[:, j + 2] = np.cos(pose[:, 2])
             frame[:, j + 3] = np.sin(pose[:, 2])
         tracked = self.tracked_discs(rows) if cfg.obstacle_tracks or cfg.action_lookahead else None
