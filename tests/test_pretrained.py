@@ -70,8 +70,8 @@ def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
 @pytest.mark.slow
 def test_the_env2_lookahead_policy_does_what_its_record_says():
     """The 4 s turn-back lookahead policy, alone, on the first 200 episodes of its recorded
-    1000-episode suite (80.9 % over the 1000; these 200 gave 76.5 % when it was recorded, so
-    the margin is wider than for env1): catches any change to the observation it was trained on."""
+    1000-episode suite (84.5 % over the 1000, 84.0 % over these 200 when it was recorded):
+    catches any change to the observation it was trained on."""
     d = MODELS / "env2-dynamic" / "ppo-sca-lookahead"
     recorded = json.loads((d / "eval.json").read_text())["success_rate"]
     assert recorded >= 0.8

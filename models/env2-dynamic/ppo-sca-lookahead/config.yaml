@@ -1,6 +1,6 @@
 scenario: env2-dynamic
 algo: ppo-sca
-total_steps: 3000000
+total_steps: 6000000
 seed: 0
 num_envs: 32
 reward: default
@@ -10,6 +10,7 @@ frame_stack: 1
 beams: 72
 path_hint: true
 lidar_scale: linear
+map_pose: false
 obstacle_tracks: 3
 action_lookahead: 20
 lookahead_switch: true
