@@ -66,8 +66,9 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
             robot_in = sim.vel[i, 0] * (math.cos(th) * u[0] + math.sin(th) * u[1])
             disc_in = -float(sim.disc_vel[i, active[m]] @ u)
             counts["robot drove in" if robot_in >= disc_in else "disc ran in"] += 1
-            by_motion[MOTIONS[sim.disc_kind[active[m]]]] += 1
-            where.append((float(x), float(y), MOTIONS[sim.disc_kind[active[m]]]))
+            motion = MOTIONS[sim.disc_kind[active[m]]]
+            by_motion[motion] += 1
+            where.append((float(x), float(y), motion))
             bearing = math.atan2(u[1], u[0]) - th
             if abs((bearing + math.pi) % (2 * math.pi) - math.pi) <= math.radians(60):
                 ahead += 1

@@ -145,12 +145,13 @@ class NavCore:
         self.pose_offset = world.lidar.beams + 6 + int(cfg.path_hint)
         self.track_offset = self.pose_offset + 4 * int(cfg.map_pose)
         self.lookahead_offset = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
-        n_lookahead = (
+        #: Lookahead values per frame: one per action, twice with the turn-back values.
+        self.lookahead_values = (
             len(cfg.linear_levels) * len(cfg.angular_levels) * (1 + int(cfg.lookahead_turnback))
             if cfg.action_lookahead
             else 0
         )
-        self.frame_dim = self.lookahead_offset + n_lookahead
+        self.frame_dim = self.lookahead_offset + self.lookahead_values
         # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
         speeds = [d.speed[1] for d in world.discs]
         self.track_speed = max([robot.v_max, *speeds])
@@ -310,8 +311,7 @@ class NavCore:
         many again if discs may turn back (``lookahead_turnback``); ``seen`` is the tracker's
         flags of ``rows`` (:meth:`tracked_discs`) if already at hand."""
         s, robot, cfg = self.sim, self.world.robot, self.config
-        n_act = len(self.action_table) * (1 + int(cfg.lookahead_turnback))
-        out = np.empty((len(rows), n_act), dtype=np.float32)
+        out = np.empty((len(rows), self.lookahead_values), dtype=np.float32)
         if seen is None:
             seen = self.tracked_discs(rows)[1]
         action_survival(

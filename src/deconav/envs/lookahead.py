@@ -54,10 +54,12 @@ def _arc_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
 
 
 @njit(cache=True)
-def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_radius, seen):
+def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_radius, seen,
+          turnback):  # fmt: skip
     """Clearance of the robot at (x, y) after t steps: ``(on the prediction, if discs may turn
     back)``. A disc that keeps its velocity u is at p + u t dt; one that may turn back at any
-    moment is anywhere on the segment from p - u t dt to p + u t dt (the union over the moments)."""
+    moment is anywhere on the segment from p - u t dt to p + u t dt (the union over the moments).
+    Without ``turnback`` the second value is not computed (it equals the first)."""
     gap = _clearance_at(clear, ox, oy, inv_res, x, y)
     gap_back = gap
     span = dt * t
@@ -69,12 +71,14 @@ def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_ra
             uy = disc_vel[i, m, 1]
             r = disc_radius[m]
             gap = min(gap, math.hypot(x - px - ux * span, y - py - uy * span) - r)
+            if not turnback:
+                continue
             uu = ux * ux + uy * uy
             tau = 0.0
             if uu > 1e-18:  # nearest point of the segment: p + u tau, |tau| <= span
                 tau = min(max(((x - px) * ux + (y - py) * uy) / uu, -span), span)
             gap_back = min(gap_back, math.hypot(x - px - ux * tau, y - py - uy * tau) - r)
-    return gap, gap_back
+    return gap, (gap_back if turnback else gap)
 
 
 @njit(cache=True)
@@ -97,7 +101,7 @@ def action_survival(
             best_back = 0
             if horizon >= 1:
                 g, gb = _gaps(x1, y1, 1, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel,
-                              disc_radius, seen)  # fmt: skip
+                              disc_radius, seen, turnback)  # fmt: skip
                 if g >= collision_radius:
                     best = 1
                     if gb >= collision_radius:
@@ -114,7 +118,7 @@ def action_survival(
                             dt, v_max, w_max, dv_max, dw_max,
                         )  # fmt: skip
                         g, gb = _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos,
-                                      disc_vel, disc_radius, seen)  # fmt: skip
+                                      disc_vel, disc_radius, seen, turnback)  # fmt: skip
                         if g < collision_radius:
                             break
                         survived = t
