@@ -89,7 +89,8 @@ def load_weights(
         raise DecoNavError(
             f"{file}: {field}: the model reads {saved['obs_dim']} values and has "
             f"{saved['num_actions']} actions, this run {obs_dim} and {num_actions} "
-            "(same beams, obstacle_tracks, action_lookahead, frame_stack and action_type?)"
+            "(same beams, path_hint, map_pose, obstacle_tracks, action_lookahead, "
+            "lookahead_turnback, frame_stack and action_type?)"
         )
     try:
         agent.load_state_dict(saved["model"])
