@@ -5,7 +5,6 @@ JSON, pictures); nothing is trained or evaluated here, so the report can be rebu
 from __future__ import annotations
 
 import json
-import math
 import platform
 import subprocess
 import time
@@ -13,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from deconav.evaluation import aggregate as agg
-from deconav.evaluation.curves import Curve, aggregate, plot_curves, read_series
+from deconav.evaluation.curves import Curve, aggregate, plot_curves
+from deconav.evaluation.paper_results import LABEL, Results, aggregate_section, faster, pct
 from deconav.evaluation.reproduce import (
     PAPER_TABLE_I,
     PICTURES,
@@ -23,62 +22,6 @@ from deconav.evaluation.reproduce import (
     Layout,
     Profile,
 )
-from deconav.evaluation.stats import wilson_interval
-
-LABEL = {
-    "ppo": "PPO",
-    "ppo-s": "PPO-S",
-    "ppo-sc": "PPO-SC",
-    "ppo-sa": "PPO-SA",
-    "ppo-sca": "PPO-SCA",
-    "ddpg": "DDPG",
-    "astar": "A*",
-    "astar-replan": "A* (replanning)",
-    "rrt": "RRT",
-    "rrt-connect": "RRT-Connect",
-    "rrt-star": "RRT*",
-}
-
-
-def _pct(x: float | None) -> str:
-    return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:.1f}"
-
-
-class Results:
-    """The evaluation JSON of every (scenario, method), pooled over seeds for trained ones."""
-
-    def __init__(self, profile: Profile, layout: Layout):
-        self.profile, self.layout = profile, layout
-
-    def one(self, scenario: str, method: str, episodes: int) -> dict | None:
-        path = self.layout.eval_json(scenario, method, episodes)
-        return json.loads(path.read_text()) if path.is_file() else None
-
-    def method(self, scenario: str, method: str, episodes: int) -> dict | None:
-        """A planner's summary, or a trained variant's over seeds: pooled success with its
-        Wilson interval, per-seed success, median over seeds, mean path ratio."""
-        if method not in TRAINING.get(scenario, ()):
-            s = self.one(scenario, method, episodes)
-            if s is not None:
-                s = {**s, "per_seed": [s["success_rate"]], "median": s["success_rate"]}
-            return s
-        runs = [self.one(scenario, f"{method}-s{k}", episodes) for k in self.profile.seeds]
-        runs = [r for r in runs if r is not None]
-        if not runs:
-            return None
-        n = sum(r["episodes"] for r in runs)
-        succ = sum(round(r["success_rate"] * r["episodes"]) for r in runs)
-        ratios = [r["path_ratio_mean"] for r in runs if r["path_ratio_mean"] is not None]
-        return {
-            "episodes": n,
-            "success_rate": succ / n,
-            "success_ci95": list(wilson_interval(succ, n)),
-            "collision_rate": float(np.mean([r["collision_rate"] for r in runs])),
-            "timeout_rate": float(np.mean([r["timeout_rate"] for r in runs])),
-            "path_ratio_mean": float(np.mean(ratios)) if ratios else None,
-            "per_seed": [r["success_rate"] for r in runs],
-            "median": float(np.median([r["success_rate"] for r in runs])),
-        }
 
 
 def _curves(layout: Layout, profile: Profile, scenario: str, algos, column: str, smooth=1):
@@ -218,15 +161,15 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             (
                 "Plain PPO fails on env1-static and ends up staying in place (Fig. 8a).",
                 stays,
-                f"PPO success {_pct(ppo_final['success_rate'])} %, timeouts "
-                f"{_pct(ppo_final['timeout_rate'])} %, collisions {_pct(ppo_final['collision_rate'])} %",
+                f"PPO success {pct(ppo_final['success_rate'])} %, timeouts "
+                f"{pct(ppo_final['timeout_rate'])} %, collisions {pct(ppo_final['collision_rate'])} %",
             )
         )
     for scenario, a in auc.items():
         claims.append(
             (
                 f"PPO-SC learns faster than PPO-S on {scenario} (Fig. {8 if 'static' in scenario else 9}b).",
-                *_faster(res, scenario, "ppo-sc", "ppo-s", a),
+                *faster(res, scenario, "ppo-sc", "ppo-s", a),
             )
         )
 
@@ -244,7 +187,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         claims.append(
             (
                 f"PPO-SA learns faster than PPO-S on {scenario} (Fig. 10).",
-                *_faster(res, scenario, "ppo-sa", "ppo-s", a),
+                *faster(res, scenario, "ppo-sa", "ppo-s", a),
             )
         )
     png = _figure(figs / "fig10.png", panels[:2])
@@ -293,7 +236,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 (
                     f"PPO-S finds shorter paths than the planners on {scenario} (Fig. {11 + k}).",
                     ours["path_ratio_mean"] < best_planner,
-                    f"PPO-S {_pct(ours['path_ratio_mean'])} %, best planner {_pct(best_planner)} %",
+                    f"PPO-S {pct(ours['path_ratio_mean'])} %, best planner {pct(best_planner)} %",
                 )
             )
 
@@ -326,13 +269,13 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         seeds_txt = (
             ""
             if len(small["per_seed"]) == 1
-            else " (" + ", ".join(_pct(x) for x in small["per_seed"]) + ")"
+            else " (" + ", ".join(pct(x) for x in small["per_seed"]) + ")"
         )
         lo, hi = big["success_ci95"]
         lines.append(
             f"| {LABEL[method]} | {paper if paper is not None else '-'} | "
-            f"{_pct(small['median'])}{seeds_txt} | {_pct(big['success_rate'])} "
-            f"({_pct(lo)} - {_pct(hi)}) | {cmd} |"
+            f"{pct(small['median'])}{seeds_txt} | {pct(big['success_rate'])} "
+            f"({pct(lo)} - {pct(hi)}) | {cmd} |"
         )
         ours_best[method] = big["success_rate"]
     if ours_best:
@@ -344,7 +287,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 (
                     "Our best PPO variant reaches the paper's 94 % on env2-static (Table I).",
                     ours_best[best_rl] >= 0.94,
-                    f"{LABEL[best_rl]} {_pct(ours_best[best_rl])} % over {ep} episodes",
+                    f"{LABEL[best_rl]} {pct(ours_best[best_rl])} % over {ep} episodes",
                 )
             )
             if others:
@@ -353,7 +296,7 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                     (
                         "PPO beats DDPG, A* and RRT on env2-static (Table I).",
                         ours_best[best_rl] > others[top],
-                        f"{LABEL[best_rl]} {_pct(ours_best[best_rl])} %, best other {LABEL[top]} {_pct(others[top])} %",
+                        f"{LABEL[best_rl]} {pct(ours_best[best_rl])} %, best other {LABEL[top]} {pct(others[top])} %",
                     )
                 )
 
@@ -379,8 +322,8 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 continue
             lo, hi = s["success_ci95"]
             lines.append(
-                f"| {scenario} | {LABEL[method]} | {_pct(s['success_rate'])} ({_pct(lo)} - "
-                f"{_pct(hi)}) | {_pct(s['collision_rate'])} | {_pct(s['timeout_rate'])} | {cmd} |"
+                f"| {scenario} | {LABEL[method]} | {pct(s['success_rate'])} ({pct(lo)} - "
+                f"{pct(hi)}) | {pct(s['collision_rate'])} | {pct(s['timeout_rate'])} | {cmd} |"
             )
         rl, rp = res.method(scenario, "ppo-sa", ep), res.method(scenario, "astar-replan", ep)
         if rl and rp:
@@ -388,11 +331,11 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 (
                     f"PPO-SA copes with moving obstacles better than (replanning) A* on {scenario}.",
                     rl["success_rate"] > rp["success_rate"],
-                    f"PPO-SA {_pct(rl['success_rate'])} %, replanning A* {_pct(rp['success_rate'])} %",
+                    f"PPO-SA {pct(rl['success_rate'])} %, replanning A* {pct(rp['success_rate'])} %",
                 )
             )
 
-    lines += _aggregate_section(res)
+    lines += aggregate_section(res)
 
     # -- every evaluation --------------------------------------------------------------------------
     lines += [
@@ -409,8 +352,8 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 continue
             lo, hi = s["success_ci95"]
             lines.append(
-                f"| {scenario} | {LABEL[method]} | {_pct(s['success_rate'])} ({_pct(lo)} - {_pct(hi)}) "
-                f"| {_pct(s['collision_rate'])} | {_pct(s['timeout_rate'])} | {_pct(s['path_ratio_mean'])} |"
+                f"| {scenario} | {LABEL[method]} | {pct(s['success_rate'])} ({pct(lo)} - {pct(hi)}) "
+                f"| {pct(s['collision_rate'])} | {pct(s['timeout_rate'])} | {pct(s['path_ratio_mean'])} |"
             )
 
     # -- claims ------------------------------------------------------------------------------------
@@ -438,102 +381,6 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
     report = root / "report.md"
     report.write_text("\n".join(lines) + "\n")
     return report
-
-
-ENV1_ALGOS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa")
-"""The variants trained on both env1 scenarios: what the aggregate scores compare."""
-
-
-def _run_scores(res: Results, scenario: str, algo: str, kind: str) -> list[float] | None:
-    """One score per seed: ``final`` held-out success or ``auc``, the mean greedy success over
-    training (how fast it learns). None if any seed is missing."""
-    out = []
-    for seed in res.profile.seeds:
-        if kind == "final":
-            s = res.one(scenario, f"{algo}-s{seed}", res.profile.episodes)
-            if s is None:
-                return None
-            out.append(s["success_rate"])
-        else:
-            run = res.layout.run(scenario, algo, seed)
-            if not (run / "metrics.csv").is_file():
-                return None
-            _, v = read_series(run, "eval_success_rate")
-            if not len(v):
-                return None
-            out.append(float(np.mean(v)))
-    return out
-
-
-def _faster(res: Results, scenario: str, x: str, y: str, auc: dict):
-    """Verdict and evidence for "x learns faster than y": P(a run of x has the higher area under
-    its greedy-success curve) with rliable's interval; inconclusive when it straddles 1/2."""
-    sx = _run_scores(res, scenario, x, "auc")
-    sy = _run_scores(res, scenario, y, "auc")
-    means = f"mean greedy success over training: {LABEL[x]} {_pct(auc[x])} %, {LABEL[y]} {_pct(auc[y])} %"
-    if sx is None or sy is None:
-        return None, means
-    p = agg.probability_of_improvement(np.c_[sx], np.c_[sy])
-    v = agg.verdict(p)
-    return ("inconclusive" if v is None else v), (
-        f"{means}; P({LABEL[x]} > {LABEL[y]}) = {p.value:.2f} ({p.low:.2f} - {p.high:.2f}) over "
-        f"{len(sx)} seeds each"
-    )
-
-
-def _aggregate_section(res: Results) -> list[str]:
-    """IQM and mean over both env1 scenarios and every seed, and P(variant > PPO-S)."""
-    tasks = ("env1-static", "env1-dynamic")
-    lines = [
-        "",
-        "## Aggregate over environment 1 (rliable)",
-        "",
-        f"Each variant's {len(res.profile.seeds)} seeds x {len(tasks)} scenarios pooled: the "
-        "interquartile mean (IQM) and mean of held-out success, of learning speed (the mean "
-        "greedy success over training, the area under the curve), and the probability that a "
-        "run of the variant beats a run of PPO-S on the same scenario; 95 % stratified-bootstrap "
-        "intervals ([rliable](https://github.com/google-research/rliable)).",
-        "",
-        "| variant | final success: IQM | mean | learning speed: IQM | P(> PPO-S), final | "
-        "P(> PPO-S), speed |",
-        "|---|---|---|---|---|---|",
-    ]
-    matrices: dict[str, dict[str, np.ndarray]] = {"final": {}, "auc": {}}
-    for kind, mats in matrices.items():
-        for algo in ENV1_ALGOS:
-            cols = {t: _run_scores(res, t, algo, kind) for t in tasks}
-            if all(c is not None for c in cols.values()):
-                mats[algo] = agg.score_matrix(cols)  # type: ignore[arg-type]
-    if not matrices["final"] or not matrices["auc"]:
-        return [
-            *lines[:3],
-            "Aggregate scores missing: not every env1 run finished and was evaluated.",
-            "",
-        ]
-    final = agg.iqm_and_mean(matrices["final"])
-    speed = agg.iqm_and_mean(matrices["auc"])
-
-    def est(e: agg.Estimate, pct: bool = True) -> str:
-        if pct:
-            return f"{_pct(e.value)} ({_pct(e.low)} - {_pct(e.high)})"
-        return f"{e.value:.2f} ({e.low:.2f} - {e.high:.2f})"
-
-    for algo in ENV1_ALGOS:
-        if algo not in final or algo not in speed:
-            continue
-        p = {
-            kind: (
-                "-"
-                if algo == "ppo-s" or "ppo-s" not in matrices[kind]
-                else est(agg.probability_of_improvement(mats[algo], mats["ppo-s"]), pct=False)
-            )
-            for kind, mats in matrices.items()
-        }
-        lines.append(
-            f"| {LABEL[algo]} | {est(final[algo][0])} | {est(final[algo][1])} | "
-            f"{est(speed[algo][0])} | {p['final']} | {p['auc']} |"
-        )
-    return lines
 
 
 def _cpus() -> int:
