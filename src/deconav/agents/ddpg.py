@@ -37,16 +37,19 @@ from deconav.agents import checkpoint as ckpt
 from deconav.agents.ddpg_config import DDPGConfig, ddpg_config, from_dict
 from deconav.agents.ppo import (
     TrainResult,
-    _crossed,
-    _episode_row,
-    _eval_row,
-    _Interrupt,
-    _status,
     env_options,
     scenario_label,
     training_seeds,
 )
-from deconav.agents.run_log import Progress, RunLog
+from deconav.agents.run_log import (
+    Progress,
+    RunLog,
+    StopSignal,
+    crossed,
+    episode_row,
+    eval_row,
+    status_text,
+)
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
@@ -233,7 +236,7 @@ def train(
     )  # fmt: skip
     bar = Progress(cfg.total_steps, model.num_timesteps, f"ddpg {label}", progress)
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
-    interrupted = _Interrupt()
+    interrupted = StopSignal()
     start_time, start_step = time.perf_counter(), model.num_timesteps
 
     class Hooks(BaseCallback):
@@ -279,11 +282,11 @@ def train(
             self.collect_losses()
             before, self.last_step = self.last_step, now
             halt = interrupted.flag or (stop_at is not None and now >= stop_at)
-            if _crossed(before, now, cfg.log_every):
-                self.write_row(now, evaluate_now=_crossed(self.row_step, now, cfg.eval_every))
-            if _crossed(before, now, 2048):
-                bar.update(now, _status({"steps_per_second": self.rate(now)}, recent))
-            if halt or _crossed(before, now, cfg.checkpoint_every):
+            if crossed(before, now, cfg.log_every):
+                self.write_row(now, evaluate_now=crossed(self.row_step, now, cfg.eval_every))
+            if crossed(before, now, 2048):
+                bar.update(now, status_text({"steps_per_second": self.rate(now)}, recent))
+            if halt or crossed(before, now, cfg.checkpoint_every):
                 save_checkpoint(now)
             if halt:
                 self.stop, self.stopped_at = True, now
@@ -312,7 +315,7 @@ def train(
                 "buffer_fill": buf.size() * buf.n_envs,
                 "actor_loss": float(np.mean(w["actor_loss"])) if w["actor_loss"] else None,
                 "critic_loss": float(np.mean(w["critic_loss"])) if w["critic_loss"] else None,
-                **_episode_row(w["r"], w["l"], w["o"]),
+                **episode_row(w["r"], w["l"], w["o"]),
             }
             self.window = collections.defaultdict(list)
             if evaluate_now:
@@ -320,7 +323,7 @@ def train(
                 self.final_eval = ev
                 if self.eval_optimal is None:  # L* of the (always the same) eval episodes
                     self.eval_optimal = optimal_lengths(sc, ev)
-                row.update(_eval_row(ev, self.eval_optimal))
+                row.update(eval_row(ev, self.eval_optimal))
                 if ev.rate(SUCCESS) > best_eval:  # keep the best evaluated policy
                     best_eval = ev.rate(SUCCESS)
                     save_model(

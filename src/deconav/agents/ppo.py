@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,9 +35,17 @@ from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gae, gaussian_nll, mix_advantages, redistribute
 from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.networks import ActorCritic
-from deconav.agents.run_log import Progress, RunLog
+from deconav.agents.run_log import (
+    Progress,
+    RunLog,
+    StopSignal,
+    crossed,
+    episode_row,
+    eval_row,
+    status_text,
+)
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
-from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
+from deconav.envs.episodes import EpisodeBatch, optimal_lengths, run_seeded_episodes
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.envs.vector_env import DecoNavVectorEnv
 from deconav.sim import set_sim_threads
@@ -176,7 +183,7 @@ def train(
     log = RunLog(out, cfg.tensorboard, iteration if state is not None else None, global_step)
     bar = Progress(cfg.total_steps, global_step, f"{cfg.algo} {label}", progress)
     eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
-    interrupted = _Interrupt()
+    interrupted = StopSignal()
     start_time, start_step = time.perf_counter(), global_step
     wall_offset = float(state["wall_time"]) if state is not None else 0.0
     best_eval = float(state.get("best_eval", -1.0)) if state is not None else -1.0
@@ -371,7 +378,7 @@ def train(
                         else float("nan")
                     ),
                     **{k: float(np.mean(v)) for k, v in stats.items()},
-                    **_episode_row(ep_returns, ep_lengths, ep_outcomes),
+                    **episode_row(ep_returns, ep_lengths, ep_outcomes),
                     **dict(
                         zip(
                             (
@@ -387,11 +394,11 @@ def train(
                 }
                 finished = global_step >= cfg.total_steps
                 before = global_step - T * N
-                if finished or _crossed(before, global_step, cfg.eval_every):
+                if finished or crossed(before, global_step, cfg.eval_every):
                     final_eval = evaluate(agent, sc, cfg, eval_seeds)
                     if eval_optimal is None:  # the same seeded episodes every time
                         eval_optimal = optimal_lengths(sc, final_eval)
-                    row.update(_eval_row(final_eval, eval_optimal))
+                    row.update(eval_row(final_eval, eval_optimal))
                     if final_eval.rate(SUCCESS) > best_eval:  # keep the best evaluated policy
                         best_eval = final_eval.rate(SUCCESS)
                         save_model(
@@ -404,8 +411,8 @@ def train(
                         f"timeout {final_eval.rate(TIMEOUT):.0%} ({len(eval_seeds)} episodes)"
                     )
                 log.write(row)
-                bar.update(global_step, _status(row, recent))
-                if finished or _crossed(before, global_step, cfg.checkpoint_every):
+                bar.update(global_step, status_text(row, recent))
+                if finished or crossed(before, global_step, cfg.checkpoint_every):
                     save_checkpoint()
             if global_step < cfg.total_steps:  # interrupted or max_iterations reached
                 save_checkpoint()
@@ -425,52 +432,11 @@ def train(
     )
 
 
-def _crossed(before: int, now: int, every: int) -> bool:
-    """Whether a multiple of ``every`` lies in (before, now] (stateless, so resume agrees)."""
-    return every > 0 and now // every > before // every
-
-
 def _value_loss(v: torch.Tensor, ret: torch.Tensor, old: torch.Tensor, cfg: PPOConfig):
     if not cfg.clip_vloss:
         return 0.5 * (v - ret).pow(2).mean()
     clipped = old + (v - old).clamp(-cfg.clip_coef, cfg.clip_coef)
     return 0.5 * torch.max((v - ret).pow(2), (clipped - ret).pow(2)).mean()
-
-
-def _episode_row(returns: list, lengths: list, outcomes: list) -> dict[str, float]:
-    if not returns:
-        return {"episodes": 0}
-    o = np.asarray(outcomes)
-    return {
-        "episodes": len(returns),
-        "episode_return": float(np.mean(returns)),
-        "episode_length": float(np.mean(lengths)),
-        "success_rate": float(np.mean(o == SUCCESS)),
-        "collision_rate": float(np.mean(o == COLLISION)),
-        "timeout_rate": float(np.mean(o == TIMEOUT)),
-    }
-
-
-def _eval_row(ev: EpisodeBatch, optimal: np.ndarray) -> dict[str, float]:
-    """Evaluation metrics; ``optimal`` is L* per episode, for the path-difference ratio."""
-    ok = ev.outcome == SUCCESS
-    ratio = path_ratio(ev, optimal)
-    return {
-        "eval_success_rate": ev.rate(SUCCESS),
-        "eval_collision_rate": ev.rate(COLLISION),
-        "eval_timeout_rate": ev.rate(TIMEOUT),
-        "eval_return": float(ev.episode_return.mean()),
-        "eval_path_length": float(ev.path_length[ok].mean()) if ok.any() else float("nan"),
-        "eval_path_ratio": float(ratio.mean()) if len(ratio) else float("nan"),
-    }
-
-
-def _status(row: dict[str, Any], recent) -> str:
-    text = f"{row['steps_per_second']:,.0f} steps/s"
-    if recent:
-        r = np.array(recent)
-        text += f"  return {r[:, 0].mean():7.1f}  success {np.mean(r[:, 1] == SUCCESS):4.0%}"
-    return text
 
 
 def evaluate(
@@ -509,33 +475,3 @@ def save_model(
         },
         path,
     )
-
-
-class _Interrupt:
-    """Turns the first Ctrl-C (SIGINT) or SIGTERM, what job schedulers and ``kill`` send, into a
-    flag the loop checks between iterations (the run then checkpoints and stops cleanly); a
-    second one interrupts at once."""
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.flag = False
-        self._previous: dict = {}
-
-    def _handler(self, signum, frame):
-        if self.flag:
-            raise KeyboardInterrupt
-        self.flag = True
-
-    def __enter__(self):
-        try:
-            self._previous = {s: signal.signal(s, self._handler) for s in self.SIGNALS}
-        except ValueError:  # not in the main thread: leave the signals alone
-            self._previous = {}
-        return self
-
-    def __exit__(self, *exc):
-        for s, previous in self._previous.items():
-            signal.signal(s, previous)
-        self._previous = {}
-        return False

@@ -1,12 +1,19 @@
-"""Where a training run reports: ``metrics.csv``, TensorBoard events and a progress bar."""
+"""Where a training run reports (``metrics.csv``, TensorBoard events, a progress bar, the rows
+of episode and evaluation metrics) and how it stops cleanly on Ctrl-C or SIGTERM."""
 
 from __future__ import annotations
 
 import csv
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
+from deconav.envs.episodes import EpisodeBatch, path_ratio
 
 #: Columns of ``metrics.csv``, one row per PPO iteration (blank where nothing was measured).
 METRIC_COLUMNS = (
@@ -131,3 +138,74 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.stop()
+
+
+def crossed(before: int, now: int, every: int) -> bool:
+    """Whether a multiple of ``every`` lies in (before, now] (stateless, so resume agrees)."""
+    return every > 0 and now // every > before // every
+
+
+def episode_row(returns: list, lengths: list, outcomes: list) -> dict[str, float]:
+    if not returns:
+        return {"episodes": 0}
+    o = np.asarray(outcomes)
+    return {
+        "episodes": len(returns),
+        "episode_return": float(np.mean(returns)),
+        "episode_length": float(np.mean(lengths)),
+        "success_rate": float(np.mean(o == SUCCESS)),
+        "collision_rate": float(np.mean(o == COLLISION)),
+        "timeout_rate": float(np.mean(o == TIMEOUT)),
+    }
+
+
+def eval_row(ev: EpisodeBatch, optimal: np.ndarray) -> dict[str, float]:
+    """Evaluation metrics; ``optimal`` is L* per episode, for the path-difference ratio."""
+    ok = ev.outcome == SUCCESS
+    ratio = path_ratio(ev, optimal)
+    return {
+        "eval_success_rate": ev.rate(SUCCESS),
+        "eval_collision_rate": ev.rate(COLLISION),
+        "eval_timeout_rate": ev.rate(TIMEOUT),
+        "eval_return": float(ev.episode_return.mean()),
+        "eval_path_length": float(ev.path_length[ok].mean()) if ok.any() else float("nan"),
+        "eval_path_ratio": float(ratio.mean()) if len(ratio) else float("nan"),
+    }
+
+
+def status_text(row: dict[str, Any], recent) -> str:
+    text = f"{row['steps_per_second']:,.0f} steps/s"
+    if recent:
+        r = np.array(recent)
+        text += f"  return {r[:, 0].mean():7.1f}  success {np.mean(r[:, 1] == SUCCESS):4.0%}"
+    return text
+
+
+class StopSignal:
+    """Turns the first Ctrl-C (SIGINT) or SIGTERM, what job schedulers and ``kill`` send, into a
+    flag the loop checks between iterations (the run then checkpoints and stops cleanly); a
+    second one interrupts at once."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.flag = False
+        self._previous: dict = {}
+
+    def _handler(self, signum, frame):
+        if self.flag:
+            raise KeyboardInterrupt
+        self.flag = True
+
+    def __enter__(self):
+        try:
+            self._previous = {s: signal.signal(s, self._handler) for s in self.SIGNALS}
+        except ValueError:  # not in the main thread: leave the signals alone
+            self._previous = {}
+        return self
+
+    def __exit__(self, *exc):
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)
+        self._previous = {}
+        return False
