@@ -332,6 +332,64 @@ def test_turnback_lookahead_against_hand_computed_collision_times():
         DecoNavEnv("env1-dynamic", lookahead_turnback=True)
 
 
+def test_reflecting_lookahead_by_hand_and_against_the_simulator():
+    """A cart driving into a wall comes back: by hand, and the simulator agrees step for step."""
+    from deconav.envs.core import NavCore
+
+    opts = dict(obstacle_tracks=3, action_lookahead=20, lookahead_reflect=True)
+    core = NavCore("env1-dynamic", 1, seed=0, **opts)
+    plain = NavCore("env1-dynamic", 1, seed=0, obstacle_tracks=3, action_lookahead=20)
+    core.reset()
+    plain.reset()
+    assert core.frame_dim == plain.frame_dim  # one value per action, as without it
+    stay, rows = 2, np.array([0])
+    # Robot standing at (0, 1), a cart (r = 0.15 m) 0.5 m behind it at (0, 1.5), driving at the
+    # wall (inner face y = 2) at 0.3 m/s, 0.06 m per step: at y = 1.80 after 5 steps, the 6th
+    # would touch the wall (1.86 > 1.85), so it reflects to 1.74; then 1.68, ... 1.38 after 12
+    # and 1.32 after 13, under the 0.35 m collision distance: 12 of 20 steps survived.
+    for c in (core, plain):
+        s = c.sim
+        s.vel[0] = 0.0
+        s.pose[0] = (0.0, 1.0, 0.0)
+        s.disc_pos[0] = [(0.0, 1.5), (0.0, -1.5), (-1.5, 0.0)]
+        s.disc_vel[0] = [(0.0, 0.3), (0.0, 0.0), (0.0, 0.0)]
+        s.disc_active[0] = [True, False, False]
+    assert plain.action_survival(rows)[0][stay] == 1.0  # constant velocity: through the wall
+    assert core.action_survival(rows)[0][stay] == pytest.approx(0.6)
+    # Every disc of env1-dynamic bounces, so for a held action the prediction is the simulator's
+    # future: each action, held from a saved state, collides exactly when the lookahead said.
+    horizon, checked = 20, 0
+    rng = np.random.default_rng(3)
+    core.reset()
+    for _ in range(60):
+        core.step(rng.integers(0, 15, 1))
+        if core.sim.collided[0] or core.sim.reached[0] or core.sim.truncated[0]:
+            core.reset()
+            continue
+        seen = core.tracked_discs(rows)[1][0]
+        if not np.array_equal(seen, core.sim.disc_active[0]):
+            continue  # a disc out of lidar range is not predicted
+        predicted = core.action_survival(rows)[0] * horizon
+        state = core.get_state()
+        for a in range(15):
+            survived = horizon
+            for t in range(1, horizon + 1):
+                core.step(np.array([a]))
+                if core.sim.collided[0]:
+                    survived = t - 1
+                    break
+                if core.sim.reached[0]:
+                    survived = None
+                    break
+            core.set_state(state)
+            if survived is not None:
+                assert predicted[a] == pytest.approx(survived), (a, t)
+                checked += 1
+    assert checked > 300
+    with pytest.raises(Exception, match="lookahead_reflect"):
+        DecoNavEnv("env1-dynamic", lookahead_reflect=True)
+
+
 @pytest.mark.parametrize("reward", [{}, {"gamma": 0.99, "terminal_potential_zero": True}])
 def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
     """NavCore computes frames, potentials and rewards in compiled passes; here they are

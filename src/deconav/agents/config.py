@@ -70,6 +70,9 @@ class PPOConfig:
     lookahead_turnback: bool = False
     """With ``action_lookahead``: also observe each action's survival if the tracked discs may
     turn back at any moment (a cautious second prediction)."""
+    lookahead_reflect: bool = False
+    """With ``action_lookahead``: the predicted discs bounce off the static map (as the
+    simulator's carts do) instead of passing through walls."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128

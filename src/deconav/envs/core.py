@@ -71,6 +71,9 @@ class EnvConfig:
     """With ``action_lookahead``: append a second value per action, the same survival if every
     tracked disc may turn back at any moment of the horizon (anywhere between ``p - u t`` and
     ``p + u t``): the caution a constant-velocity prediction lacks where workers reverse."""
+    lookahead_reflect: bool = False
+    """With ``action_lookahead``: predict each tracked disc bouncing off the static map (the
+    simulator's own reflection) instead of passing through walls at constant velocity."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -104,8 +107,9 @@ def env_config(
         raise ConfigError(None, "action_lookahead", "must be a whole number of steps >= 0")
     if cfg.action_lookahead and cfg.action_type != "discrete":
         raise ConfigError(None, "action_lookahead", "needs discrete actions (action_type)")
-    if cfg.lookahead_turnback and not cfg.action_lookahead:
-        raise ConfigError(None, "lookahead_turnback", "needs action_lookahead > 0")
+    for name in ("lookahead_turnback", "lookahead_reflect"):
+        if getattr(cfg, name) and not cfg.action_lookahead:
+            raise ConfigError(None, name, "needs action_lookahead > 0")
     if cfg.lidar_scale not in ("linear", "log"):
         raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
     return cfg
@@ -316,8 +320,9 @@ class NavCore:
             seen = self.tracked_discs(rows)[1]
         action_survival(
             rows, s.pose, s.vel, self.action_table, cfg.action_lookahead, cfg.lookahead_switch,
-            cfg.lookahead_turnback, self.world.episode.dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max,
-            s.clear_field, s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius,
+            cfg.lookahead_turnback, cfg.lookahead_reflect, self.world.episode.dt, robot.v_max,
+            robot.w_max, s.dv_max, s.dw_max, s.clear_field, s.origin[0], s.origin[1], s.res,
+            1.0 / s.res, robot.collision_radius,
             s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
         )  # fmt: skip
         return out

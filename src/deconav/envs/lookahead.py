@@ -26,15 +26,22 @@ it, faster than the robot (0.22 m/s) can get away. ``turnback`` adds a second, c
 action: the survival if each tracked disc may reverse at any moment of the horizon, so that it
 may be anywhere between ``p - u t`` and ``p + u t`` (a set that contains the prediction, so this
 number is never the larger). The policy gets both and learns how much caution pays.
+
+A constant-velocity prediction also carries a disc through walls, where a cart pushed into one
+turns away. ``reflect`` moves each predicted disc with the simulator's own bounce (``_bounce``:
+reflected off the static map's clearance gradient), computed once per environment and step, as
+the discs' future does not depend on the robot's action. The scenarios' carts move exactly so,
+so for them the prediction is the truth; workers on routes still turn at waypoints it cannot know.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from deconav.sim.kernels import _clearance_at  # the simulator's own map lookup
+from deconav.sim.kernels import _bounce, _clearance_at  # the simulator's own motion and lookup
 
 
 @njit(cache=True)
@@ -55,11 +62,12 @@ def _arc_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
 
 @njit(cache=True)
 def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_radius, seen,
-          turnback):  # fmt: skip
+          turnback, future, reflect):  # fmt: skip
     """Clearance of the robot at (x, y) after t steps: ``(on the prediction, if discs may turn
-    back)``. A disc that keeps its velocity u is at p + u t dt; one that may turn back at any
-    moment is anywhere on the segment from p - u t dt to p + u t dt (the union over the moments).
-    Without ``turnback`` the second value is not computed (it equals the first)."""
+    back)``. A disc that keeps its velocity u is at p + u t dt (with ``reflect`` at
+    ``future[m, t]`` instead); one that may turn back at any moment is anywhere on the segment
+    from p - u t dt to p + u t dt (the union over the moments). Without ``turnback`` the second
+    value is not computed (it equals the first)."""
     gap = _clearance_at(clear, ox, oy, inv_res, x, y)
     gap_back = gap
     span = dt * t
@@ -70,7 +78,10 @@ def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_ra
             ux = disc_vel[i, m, 0]
             uy = disc_vel[i, m, 1]
             r = disc_radius[m]
-            gap = min(gap, math.hypot(x - px - ux * span, y - py - uy * span) - r)
+            if reflect:
+                gap = min(gap, math.hypot(x - future[m, t, 0], y - future[m, t, 1]) - r)
+            else:
+                gap = min(gap, math.hypot(x - px - ux * span, y - py - uy * span) - r)
             if not turnback:
                 continue
             uu = ux * ux + uy * uy
@@ -83,15 +94,32 @@ def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_ra
 
 @njit(cache=True)
 def action_survival(
-    rows, pose, vel, actions, horizon, switch, turnback, dt, v_max, w_max, dv_max, dw_max,
-    clear, ox, oy, inv_res, collision_radius, disc_pos, disc_vel, disc_radius, seen, out,
+    rows, pose, vel, actions, horizon, switch, turnback, reflect, dt, v_max, w_max, dv_max,
+    dw_max, clear, ox, oy, res, inv_res, collision_radius, disc_pos, disc_vel, disc_radius, seen, out,
 ):  # fmt: skip
     """Write ``survived / horizon`` of every action (columns) for environments ``rows`` into
     row k of ``out``; ``seen[k, m]`` says whether disc m is tracked for row k. With ``turnback``
-    the columns ``A..2A-1`` are the same if every tracked disc may turn back at any moment."""
+    the columns ``A..2A-1`` are the same if every tracked disc may turn back at any moment; with
+    ``reflect`` the predicted discs bounce off the static map as the simulator's carts do."""
     n_act = actions.shape[0]
+    n_disc = disc_pos.shape[1]
+    future = np.zeros((n_disc, horizon + 1, 2))
+    p = np.empty((1, n_disc, 2))
+    u = np.empty((1, n_disc, 2))
     for k in range(rows.shape[0]):
         i = rows[k]
+        if reflect:  # the discs' predicted paths, the same for every action
+            for m in range(n_disc):
+                p[0, m, 0] = future[m, 0, 0] = disc_pos[i, m, 0]
+                p[0, m, 1] = future[m, 0, 1] = disc_pos[i, m, 1]
+                u[0, m, 0] = disc_vel[i, m, 0]
+                u[0, m, 1] = disc_vel[i, m, 1]
+                if seen[k, m]:
+                    for t in range(1, horizon + 1):
+                        _bounce(0, m, clear, ox, oy, res, inv_res, p, u,
+                                disc_radius[m], dt)  # fmt: skip
+                        future[m, t, 0] = p[0, m, 0]
+                        future[m, t, 1] = p[0, m, 1]
         for a in range(n_act):
             x1, y1, th1, v1, w1 = _arc_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
@@ -101,7 +129,7 @@ def action_survival(
             best_back = 0
             if horizon >= 1:
                 g, gb = _gaps(x1, y1, 1, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel,
-                              disc_radius, seen, turnback)  # fmt: skip
+                              disc_radius, seen, turnback, future, reflect)  # fmt: skip
                 if g >= collision_radius:
                     best = 1
                     if gb >= collision_radius:
@@ -118,7 +146,7 @@ def action_survival(
                             dt, v_max, w_max, dv_max, dw_max,
                         )  # fmt: skip
                         g, gb = _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos,
-                                      disc_vel, disc_radius, seen, turnback)  # fmt: skip
+                                      disc_vel, disc_radius, seen, turnback, future, reflect)  # fmt: skip
                         if g < collision_radius:
                             break
                         survived = t

@@ -21,7 +21,8 @@ class DecoNavEnv(gym.Env):
     the shortest path (``path_hint``), the nearest moving obstacles' positions and velocities
     (``obstacle_tracks``) and how long each action could be held without a collision
     (``action_lookahead``; with ``lookahead_turnback`` a second value per action, if the discs
-    may turn back), see :class:`~deconav.envs.core.EnvConfig`.
+    may turn back; with ``lookahead_reflect`` the predicted discs bounce off walls), see
+    :class:`~deconav.envs.core.EnvConfig`.
 
     **Action**: ``Discrete(15)`` by default, index = i_v * 5 + i_w over v in {0, 0.11, 0.22} m/s
     and w in {-1.5, -0.75, 0, 0.75, 1.5} rad/s; or with ``action_type="continuous"`` a
