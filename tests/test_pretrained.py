@@ -52,9 +52,8 @@ def test_lookahead_models_are_traceable_and_see_what_their_config_says(scenario)
     assert json.loads((d / "eval.json").read_text())["episodes"] == 1000
     options = load_policy(d).env_options()
     assert options["action_lookahead"] == horizon
-    assert options.get("lookahead_turnback", False) == (
-        "lookahead_turnback" in info["train_command"]
-    )
+    for name in ("lookahead_turnback", "lookahead_reflect"):
+        assert options.get(name, False) == (name in info["train_command"])
 
 
 def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
@@ -69,11 +68,11 @@ def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
 
 @pytest.mark.slow
 def test_the_env2_lookahead_policy_does_what_its_record_says():
-    """The 4 s turn-back lookahead policy, alone, on the first 200 episodes of its recorded
-    1000-episode suite (84.5 % over the 1000, 84.0 % over these 200 when it was recorded):
-    catches any change to the observation it was trained on."""
+    """The 4 s turn-back, reflecting lookahead policy, alone, on the first 200 episodes of its
+    recorded 1000-episode suite (90.4 % over the 1000, 90.5 % over these 200 when it was
+    recorded): catches any change to the observation it was trained on."""
     d = MODELS / "env2-dynamic" / "ppo-sca-lookahead"
     recorded = json.loads((d / "eval.json").read_text())["success_rate"]
-    assert recorded >= 0.8
+    assert recorded >= 0.9
     ev = evaluate("env2-dynamic", str(d), episodes=200, seed=0)
     assert ev.summary()["success_rate"] >= recorded - 0.08

@@ -1,10 +1,11 @@
 scenario: env2-dynamic
 algo: ppo-sca
-total_steps: 6000000
+total_steps: 4000000
 seed: 0
 num_envs: 32
 reward: default
-reward_options: {}
+reward_options:
+  collision_penalty: -60.0
 action_type: discrete
 frame_stack: 1
 beams: 72
@@ -15,8 +16,9 @@ obstacle_tracks: 3
 action_lookahead: 20
 lookahead_switch: true
 lookahead_turnback: true
+lookahead_reflect: true
 n_steps: 128
-gamma: 0.99
+gamma: 0.995
 gae_lambda: 0.95
 lr: 0.0003
 anneal_lr: false
@@ -46,7 +48,7 @@ aux_feature_grad: 1.0
 aux_to_policy: true
 aux_logvar_min: -10.0
 aux_logvar_max: 5.0
-init_model: ''
+init_model: runs/e2d-tb20-s0/model.pt
 actor_frozen_steps: 0
 eval_every: 250000
 eval_episodes: 200
