@@ -68,8 +68,8 @@ def env_options(cfg: PPOConfig) -> dict[str, Any]:
     if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config
         opts["action_lookahead"] = cfg.action_lookahead
         opts["lookahead_switch"] = cfg.lookahead_switch
-        for name in ("lookahead_turnback", "lookahead_reflect"):  # only when on: older
-            if getattr(cfg, name, False):  # models load unchanged
+        for name in ("lookahead_turnback", "lookahead_reflect"):
+            if getattr(cfg, name):  # only when on: models saved before it load unchanged
                 opts[name] = True
     if cfg.beams is not None:
         opts["beams"] = cfg.beams

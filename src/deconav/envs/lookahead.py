@@ -103,23 +103,20 @@ def action_survival(
     ``reflect`` the predicted discs bounce off the static map as the simulator's carts do."""
     n_act = actions.shape[0]
     n_disc = disc_pos.shape[1]
-    future = np.zeros((n_disc, horizon + 1, 2))
-    p = np.empty((1, n_disc, 2))
+    future = np.empty((n_disc, horizon + 1, 2))  # read only for tracked discs, t >= 1
+    p = np.empty((1, n_disc, 2))  # _bounce's layout: (environment, disc, xy)
     u = np.empty((1, n_disc, 2))
     for k in range(rows.shape[0]):
         i = rows[k]
-        if reflect:  # the discs' predicted paths, the same for every action
+        if reflect:  # the tracked discs' predicted paths, the same for every action
             for m in range(n_disc):
-                p[0, m, 0] = future[m, 0, 0] = disc_pos[i, m, 0]
-                p[0, m, 1] = future[m, 0, 1] = disc_pos[i, m, 1]
-                u[0, m, 0] = disc_vel[i, m, 0]
-                u[0, m, 1] = disc_vel[i, m, 1]
-                if seen[k, m]:
-                    for t in range(1, horizon + 1):
-                        _bounce(0, m, clear, ox, oy, res, inv_res, p, u,
-                                disc_radius[m], dt)  # fmt: skip
-                        future[m, t, 0] = p[0, m, 0]
-                        future[m, t, 1] = p[0, m, 1]
+                if not seen[k, m]:
+                    continue
+                p[0, m] = disc_pos[i, m]
+                u[0, m] = disc_vel[i, m]
+                for t in range(1, horizon + 1):
+                    _bounce(0, m, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
+                    future[m, t] = p[0, m]
         for a in range(n_act):
             x1, y1, th1, v1, w1 = _arc_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
