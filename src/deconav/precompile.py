@@ -15,6 +15,9 @@ import numpy as np
 
 def precompile() -> float:
     """Run each kernel once, on both of the simulator's drivers; returns the seconds taken."""
+    import torch
+
+    from deconav.agents.activations import fast_tanh
     from deconav.envs.vector_env import DecoNavVectorEnv
     from deconav.evaluation.evaluate import evaluate
     from deconav.sim import set_sim_threads
@@ -36,6 +39,9 @@ def precompile() -> float:
             env.close()
     finally:
         set_sim_threads(previous)
+    # The compiled tanh of the actor and critic, forward and backward.
+    x = torch.zeros(2, 3, requires_grad=True)
+    fast_tanh(x).sum().backward()
     # The planners' kernels (grid search, tree validity, path clean-up, clearance lookups).
     for controller in ("astar", "astar-replan", "rrt"):
         evaluate("env1-dynamic", controller, episodes=1)

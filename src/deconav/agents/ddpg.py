@@ -34,6 +34,7 @@ import torch
 import yaml
 
 from deconav.agents import checkpoint as ckpt
+from deconav.agents.cpu import configure_small_networks
 from deconav.agents.ddpg_config import DDPGConfig, ddpg_config, from_dict
 from deconav.agents.ppo import (
     TrainResult,
@@ -157,7 +158,7 @@ def train(
 
     from deconav.agents.sb3_vec_env import SB3VecEnv
 
-    torch.set_num_threads(1)  # small networks: one thread is faster and steadier
+    configure_small_networks()
     out = Path(out)
     label = scenario_label(scenario)
     state = None

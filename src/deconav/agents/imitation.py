@@ -43,6 +43,7 @@ import yaml
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gaussian_nll
 from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic, log_softmax
 from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
@@ -124,7 +125,7 @@ def collect(
     Returns arrays ``obs``, ``cost`` (the teacher's, per action), ``taken``, ``reward`` (scaled as in PPO),
     ``ret`` (discounted return from each step to the episode's end) and per episode ``outcome``.
     """
-    torch.set_num_threads(1)
+    configure_small_networks()
     cfg = from_dict(ppo_cfg, "imitation config")
     env = DecoNavEnv(scenario, **env_options(cfg))
     ctrl = teacher(env.core)
@@ -275,7 +276,7 @@ def imitate(
         resume: continue after the last round saved in ``out/checkpoint.pt`` (its configs win).
         log: where one line per round goes.
     """
-    torch.set_num_threads(1)
+    configure_small_networks()
     out = Path(out)
     label = scenario_label(scenario)
     state = None

@@ -16,14 +16,33 @@ import math
 import torch
 from torch import nn
 
+from deconav.agents.activations import FastTanh
 from deconav.agents.config import PPOConfig
 
-_ACT = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+_ACT = {"tanh": FastTanh, "relu": nn.ReLU, "elu": nn.ELU}
 
 
-def _layer(n_in: int, n_out: int, std: float = math.sqrt(2.0)) -> nn.Linear:
+class HeadLinear(nn.Linear):
+    """``nn.Linear`` that multiplies with its output padded to a multiple of 8 rows.
+
+    MKL's single-precision product is twice as slow for 15 outputs (the discrete action head) as
+    for 16: 0.40 against 0.19 ms for 2048 x 128 inputs (2026-12-17, AMD EPYC Zen 3). The padding
+    rows are zeros made at each call, so parameters and state dicts are those of ``nn.Linear``.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n = self.out_features
+        pad = -n % 8
+        if n < 8 or pad == 0:
+            return super().forward(x)
+        w = torch.cat([self.weight, self.weight.new_zeros(pad, self.in_features)])
+        b = torch.cat([self.bias, self.bias.new_zeros(pad)])
+        return nn.functional.linear(x, w, b)[..., :n]
+
+
+def _layer(n_in: int, n_out: int, std: float = math.sqrt(2.0), head: bool = False) -> nn.Linear:
     """Orthogonal weights, zero bias (the usual PPO initialisation)."""
-    layer = nn.Linear(n_in, n_out)
+    layer = HeadLinear(n_in, n_out) if head else nn.Linear(n_in, n_out)
     nn.init.orthogonal_(layer.weight, std)
     nn.init.zeros_(layer.bias)
     return layer
@@ -41,6 +60,19 @@ def mlp(n_in: int, sizes: list[int], activation: str) -> nn.Sequential:
 def log_softmax(logits: torch.Tensor) -> torch.Tensor:
     """``torch.log_softmax`` over the last axis, written so: 3x faster for 15 actions on CPU."""
     return logits - logits.logsumexp(-1, keepdim=True)
+
+
+def categorical_sample(probs: torch.Tensor, generator: torch.Generator | None = None):
+    """One action per row of ``probs`` (rows sum to 1) by inverting the cumulative sum.
+
+    Six times cheaper than ``torch.multinomial`` for 256 x 15 on CPU (28 against 180 us), the
+    sampling step of every rollout. Action k is drawn when ``cdf[k-1] <= u < cdf[k]``, so an
+    action of probability zero is never drawn.
+    """
+    cdf = probs.cumsum(-1)
+    u = torch.rand(probs.shape[:-1] + (1,), generator=generator, dtype=probs.dtype)
+    actions = torch.searchsorted(cdf, u * cdf[..., -1:], right=True).squeeze(-1)
+    return actions.clamp_(max=probs.shape[-1] - 1)
 
 
 class ActorCritic(nn.Module):
@@ -67,9 +99,9 @@ class ActorCritic(nn.Module):
             # Discrete: (mean, log-variance) per action from h; continuous: from (h, action).
             n_in = width if self.discrete else width + num_actions
             n_out = 2 * num_actions if self.discrete else 2
-            self.aux_head = _layer(n_in, n_out, std=0.01)
+            self.aux_head = _layer(n_in, n_out, std=0.01, head=True)
         head_in = width + (2 * num_actions if self.aux_to_policy else 0)
-        self.action_head = _layer(head_in, num_actions, std=0.01)
+        self.action_head = _layer(head_in, num_actions, std=0.01, head=True)
         if not self.discrete:
             self.log_std = nn.Parameter(torch.full((num_actions,), float(cfg.init_log_std)))
 
@@ -100,8 +132,11 @@ class ActorCritic(nn.Module):
         The head output is the logits (discrete) or the Gaussian mean (continuous).
         """
         h = self.actor_body(obs)
-        h_aux = h * self.aux_feature_grad + h.detach() * (1.0 - self.aux_feature_grad)
-        aux = self.aux_predictions(h_aux) if self.aux and self.discrete else None
+        aux = None
+        if self.aux and self.discrete:
+            g = self.aux_feature_grad  # how much of the auxiliary loss reaches the actor body
+            h_aux = h if g == 1.0 else h * g + h.detach() * (1.0 - g)
+            aux = self.aux_predictions(h_aux)
         if self.aux_to_policy:
             mean, logvar = aux
             x = torch.cat([h, mean.detach(), (0.5 * logvar.detach()).exp()], dim=-1)
@@ -139,7 +174,7 @@ class ActorCritic(nn.Module):
         """A sampled action per row and its log-probability."""
         if self.discrete:
             logp_all = log_softmax(head)
-            actions = torch.multinomial(logp_all.exp(), 1, generator=generator).squeeze(-1)
+            actions = categorical_sample(logp_all.exp(), generator)
             return actions, logp_all.gather(-1, actions.unsqueeze(-1)).squeeze(-1)
         noise = torch.randn(head.shape, generator=generator)
         actions = head + self.log_std.exp() * noise

@@ -13,6 +13,7 @@ import torch
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.cpu import configure_small_networks
 from deconav.agents.files import model_path
 from deconav.agents.networks import ActorCritic
 from deconav.errors import DecoNavError
@@ -30,7 +31,7 @@ class PolicyController:
     """
 
     def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
-        torch.set_num_threads(1)
+        configure_small_networks()
         self.path = model_path(path)
         saved = ckpt.load(self.path, ckpt.MODEL_FORMAT)
         self.config: PPOConfig = from_dict(saved["config"], self.path)
@@ -124,7 +125,7 @@ class DDPGController:
     def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
         from deconav.agents import ddpg, ddpg_config
 
-        torch.set_num_threads(1)
+        configure_small_networks()
         self.path = model_path(path)
         saved = ckpt.load(self.path, ddpg.MODEL_FORMAT)
         self.config = ddpg_config.from_dict(saved["config"], self.path)

@@ -34,6 +34,7 @@ import yaml
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gae, gaussian_nll, mix_advantages, redistribute
 from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic
 from deconav.agents.run_log import (
     Progress,
@@ -119,7 +120,7 @@ def train(
         total_steps: override ``cfg.total_steps`` (e.g. to extend a resumed run; the learning
             rate schedule then follows the new total).
     """
-    torch.set_num_threads(1)  # small networks: one thread is faster and steadier
+    configure_small_networks()
     out = Path(out)
     label = scenario_label(scenario)
     state = None

@@ -21,9 +21,9 @@ import time
 from typing import Any
 
 import numpy as np
-import torch
 
 from deconav.agents.config import PPOConfig, train_config
+from deconav.agents.cpu import configure_small_networks
 from deconav.agents.ppo import env_options, train, training_seeds
 from deconav.bench.sim import cpu_model
 from deconav.envs.core import SUCCESS
@@ -121,7 +121,7 @@ def _scaled_reward(venv, scale: float):
 def sb3_rate(
     scenario: str, steps: int, seed: int = 0, vec: str = "batched", **changes: Any
 ) -> float:
-    torch.set_num_threads(1)
+    configure_small_networks()
     cfg = _config(steps, seed, target_kl=None, **changes)
     model = _sb3_model(scenario, cfg, vec)
     t0 = time.perf_counter()
@@ -151,7 +151,7 @@ def ours_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tu
 def sb3_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tuple[int, float]]:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    torch.set_num_threads(1)
+    configure_small_networks()
     cfg = _config(steps, seed)
     model = _sb3_model(scenario, cfg)
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
