@@ -390,6 +390,98 @@ def test_reflecting_lookahead_by_hand_and_against_the_simulator():
         DecoNavEnv("env1-dynamic", lookahead_reflect=True)
 
 
+def _survival_reference(core, k, reflect):
+    """The lookahead's definition, step by step in Python: for each action and continuation,
+    the steps clear of the map and of every tracked disc on its prediction (survived) and on its
+    turn-back set (survived_back, a prefix of the same steps); the best of each over the
+    continuations."""
+    from deconav.envs.lookahead import _arc_step
+    from deconav.sim.kernels import _bounce, _clearance_at
+
+    s, cfg, robot = core.sim, core.config, core.world.robot
+    H, dt, cr = cfg.action_lookahead, core.world.episode.dt, robot.collision_radius
+    acts = core.action_table
+    seen = np.flatnonzero(core.tracked_discs(np.array([k]))[1][0])
+    p0, u0, r = s.disc_pos[k, seen], s.disc_vel[k, seen], s.disc_radius[seen]
+    future = [p0 + u0 * dt * t for t in range(H + 1)]
+    if reflect:
+        p, u = p0[None].copy(), u0[None].copy()
+        for t in range(1, H + 1):
+            for j in range(len(seen)):
+                _bounce(0, j, s.clear_field, *s.origin, s.res, 1 / s.res, p, u, r[j], dt)
+            future[t] = p[0].copy()
+
+    def clear(x, y, t):
+        if _clearance_at(s.clear_field, s.origin[0], s.origin[1], 1 / s.res, x, y) < cr:
+            return False, False
+        pairs = zip(future[t], r, strict=True)
+        ok = all(math.hypot(x - fx, y - fy) - rj >= cr for (fx, fy), rj in pairs)
+        back = True
+        for (px, py), (ux, uy), rj in zip(p0, u0, r, strict=True):
+            uu = ux * ux + uy * uy
+            tau = min(max(((x - px) * ux + (y - py) * uy) / uu, -dt * t), dt * t) if uu else 0.0
+            back = back and math.hypot(x - px - ux * tau, y - py - uy * tau) - rj >= cr
+        return ok, ok and back
+
+    limits = (dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max)
+    out = np.zeros(2 * len(acts))
+    for a, (va, wa) in enumerate(acts):
+        state = _arc_step.py_func(*s.pose[k], *s.vel[k], va, wa, *limits)
+        ok, back = clear(state[0], state[1], 1)
+        best = best_back = 0
+        if ok:
+            for vc, wc in acts if cfg.lookahead_switch else [(va, wa)]:
+                x = state
+                survived, survived_back, alive_back = 1, int(back), back
+                for t in range(2, H + 1):
+                    x = _arc_step.py_func(*x, vc, wc, *limits)
+                    ok_t, back_t = clear(x[0], x[1], t)
+                    if not ok_t:
+                        break
+                    survived = t
+                    alive_back = alive_back and back_t
+                    survived_back = t if alive_back else survived_back
+                best, best_back = max(best, survived), max(best_back, survived_back)
+        out[a], out[len(acts) + a] = best / H, best_back / H
+    return out
+
+
+@pytest.mark.parametrize("reflect", [False, True])
+def test_switching_turnback_lookahead_equals_its_definition(reflect):
+    """The compiled search (pruned, squared distances) against the plain definition above, on
+    random states of env2-dynamic with every option on."""
+    from deconav.envs.core import NavCore
+
+    opts = dict(obstacle_tracks=3, action_lookahead=20, lookahead_switch=True)
+    core = NavCore("env2-dynamic", 4, seed=5, lookahead_turnback=True, lookahead_reflect=reflect,
+                   **opts)  # fmt: skip
+    core.reset()
+    from deconav.sim.kernels import clearance_many
+
+    rng = np.random.default_rng(2)
+    s, rows, compared, cautious_below = core.sim, np.arange(4), 0, 0
+    while compared < 60:
+        core.step(rng.integers(0, 15, 4))
+        # Put each robot 0.5-1.2 m from one of its discs (where the search has work to do), on
+        # free ground, at a random heading and speed.
+        for k in rows:
+            m = rng.integers(s.disc_pos.shape[1])
+            ang, dist = rng.uniform(-math.pi, math.pi), rng.uniform(0.5, 1.2)
+            x, y = s.disc_pos[k, m] + dist * np.array([math.cos(ang), math.sin(ang)])
+            gap = clearance_many(s.clear_field, *s.origin, 1 / s.res, np.array([x]), np.array([y]))
+            near = np.hypot(*(s.disc_pos[k] - (x, y)).T) - s.disc_radius
+            if gap[0] > 0.3 and near.min() > 0.3:
+                s.pose[k] = (x, y, rng.uniform(-math.pi, math.pi))
+                s.vel[k] = (rng.uniform(0, 0.22), rng.uniform(-1, 1))
+        got = core.action_survival(rows)
+        for k in rows:
+            want = _survival_reference(core, k, reflect)
+            np.testing.assert_allclose(got[k], want, atol=1e-6)
+            compared += 1
+            cautious_below += int((want[15:] < want[:15]).any())
+    assert cautious_below >= 10  # the turn-back columns were exercised
+
+
 @pytest.mark.parametrize("reward", [{}, {"gamma": 0.99, "terminal_potential_zero": True}])
 def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
     """NavCore computes frames, potentials and rewards in compiled passes; here they are

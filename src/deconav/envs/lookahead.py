@@ -61,35 +61,39 @@ def _arc_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
 
 
 @njit(cache=True)
-def _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel, disc_radius, seen,
-          turnback, future, reflect):  # fmt: skip
-    """Clearance of the robot at (x, y) after t steps: ``(on the prediction, if discs may turn
-    back)``. A disc that keeps its velocity u is at p + u t dt (with ``reflect`` at
-    ``future[m, t]`` instead); one that may turn back at any moment is anywhere on the segment
-    from p - u t dt to p + u t dt (the union over the moments). Without ``turnback`` the second
-    value is not computed (it equals the first)."""
-    gap = _clearance_at(clear, ox, oy, inv_res, x, y)
-    gap_back = gap
-    span = dt * t
-    for m in range(disc_pos.shape[1]):
-        if seen[k, m]:
-            px = disc_pos[i, m, 0]
-            py = disc_pos[i, m, 1]
-            ux = disc_vel[i, m, 0]
-            uy = disc_vel[i, m, 1]
-            r = disc_radius[m]
-            if reflect:
-                gap = min(gap, math.hypot(x - future[m, t, 0], y - future[m, t, 1]) - r)
-            else:
-                gap = min(gap, math.hypot(x - px - ux * span, y - py - uy * span) - r)
-            if not turnback:
-                continue
-            uu = ux * ux + uy * uy
-            tau = 0.0
-            if uu > 1e-18:  # nearest point of the segment: p + u tau, |tau| <= span
-                tau = min(max(((x - px) * ux + (y - py) * uy) / uu, -span), span)
-            gap_back = min(gap_back, math.hypot(x - px - ux * tau, y - py - uy * tau) - r)
-    return gap, (gap_back if turnback else gap)
+def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, start, vel, reach2,
+           span, back):  # fmt: skip
+    """Whether the robot at (x, y) is clear after t steps: ``(on the prediction, if discs may
+    turn back)``. A tracked disc j is predicted at ``future[j, t]`` (p + u t dt, or bounced off
+    walls with ``reflect``); one that may turn back at any moment is anywhere on the segment from
+    p - u span to p + u span, span = t dt (the union over the moments). Compared squared against
+    ``reach2[j] = (collision radius + disc radius)**2``: no square roots. The turn-back value is
+    computed only when ``back`` asks for it (False otherwise)."""
+    if _clearance_at(clear, ox, oy, inv_res, x, y) < collision_radius:
+        return False, False
+    ok = True
+    for j in range(n_seen):
+        dx = x - future[j, t, 0]
+        dy = y - future[j, t, 1]
+        if dx * dx + dy * dy < reach2[j]:
+            ok = False
+            break
+    if not (back and ok):
+        return ok, False
+    for j in range(n_seen):
+        px = start[j, 0]
+        py = start[j, 1]
+        ux = vel[j, 0]
+        uy = vel[j, 1]
+        uu = ux * ux + uy * uy
+        tau = 0.0
+        if uu > 1e-18:  # nearest point of the segment: p + u tau, |tau| <= span
+            tau = min(max(((x - px) * ux + (y - py) * uy) / uu, -span), span)
+        dx = x - px - ux * tau
+        dy = y - py - uy * tau
+        if dx * dx + dy * dy < reach2[j]:
+            return True, False
+    return True, True
 
 
 @njit(cache=True)
@@ -103,20 +107,34 @@ def action_survival(
     ``reflect`` the predicted discs bounce off the static map as the simulator's carts do."""
     n_act = actions.shape[0]
     n_disc = disc_pos.shape[1]
-    future = np.empty((n_disc, horizon + 1, 2))  # read only for tracked discs, t >= 1
-    p = np.empty((1, n_disc, 2))  # _bounce's layout: (environment, disc, xy)
-    u = np.empty((1, n_disc, 2))
+    # The tracked discs of one environment, compacted: their predicted paths (the same for every
+    # action, so computed once), start, velocity and squared reach.
+    future = np.empty((n_disc, horizon + 1, 2))
+    start = np.empty((n_disc, 2))
+    u_disc = np.empty((n_disc, 2))
+    reach2 = np.empty(n_disc)
+    p = np.empty((1, 1, 2))  # _bounce's layout: (environment, disc, xy)
+    u = np.empty((1, 1, 2))
     for k in range(rows.shape[0]):
         i = rows[k]
-        if reflect:  # the tracked discs' predicted paths, the same for every action
-            for m in range(n_disc):
-                if not seen[k, m]:
-                    continue
-                p[0, m] = disc_pos[i, m]
-                u[0, m] = disc_vel[i, m]
-                for t in range(1, horizon + 1):
-                    _bounce(0, m, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
-                    future[m, t] = p[0, m]
+        n_seen = 0
+        for m in range(n_disc):
+            if not seen[k, m]:
+                continue
+            j = n_seen
+            n_seen += 1
+            start[j] = disc_pos[i, m]
+            u_disc[j] = disc_vel[i, m]
+            reach2[j] = (collision_radius + disc_radius[m]) ** 2
+            p[0, 0] = disc_pos[i, m]
+            u[0, 0] = disc_vel[i, m]
+            for t in range(1, horizon + 1):
+                if reflect:
+                    _bounce(0, 0, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
+                    future[j, t] = p[0, 0]
+                else:
+                    future[j, t, 0] = start[j, 0] + u_disc[j, 0] * (dt * t)
+                    future[j, t, 1] = start[j, 1] + u_disc[j, 1] * (dt * t)
         for a in range(n_act):
             x1, y1, th1, v1, w1 = _arc_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
@@ -125,31 +143,36 @@ def action_survival(
             best = 0
             best_back = 0
             if horizon >= 1:
-                g, gb = _gaps(x1, y1, 1, dt, clear, ox, oy, inv_res, i, k, disc_pos, disc_vel,
-                              disc_radius, seen, turnback, future, reflect)  # fmt: skip
-                if g >= collision_radius:
+                ok, ok_back = _clear(x1, y1, 1, clear, ox, oy, inv_res, collision_radius, n_seen,
+                                     future, start, u_disc, reach2, dt, turnback)  # fmt: skip
+                if ok:
                     best = 1
-                    if gb >= collision_radius:
+                    if ok_back:
                         best_back = 1
             if best == 1:
-                for j in range(n_act if switch else 1):
-                    c = (a + j) % n_act  # a itself first
+                first_back = best_back  # 0 or 1: clear after the first step or not
+                for jj in range(n_act if switch else 1):
+                    c = (a + jj) % n_act  # a itself first
                     x, y, th, v, w = x1, y1, th1, v1, w1
                     survived = 1
-                    survived_back = best_back  # 0 or 1: clear after the first step or not
+                    survived_back = first_back
                     for t in range(2, horizon + 1):
                         x, y, th, v, w = _arc_step(
                             x, y, th, v, w, actions[c, 0], actions[c, 1],
                             dt, v_max, w_max, dv_max, dw_max,
                         )  # fmt: skip
-                        g, gb = _gaps(x, y, t, dt, clear, ox, oy, inv_res, i, k, disc_pos,
-                                      disc_vel, disc_radius, seen, turnback, future, reflect)  # fmt: skip
-                        if g < collision_radius:
+                        # The turn-back set holds the prediction: it fails no later, so it is
+                        # tested only while it has held at every step so far.
+                        ok, ok_back = _clear(x, y, t, clear, ox, oy, inv_res, collision_radius,
+                                             n_seen, future, start, u_disc, reach2, dt * t,
+                                             turnback and survived_back == t - 1)  # fmt: skip
+                        if not ok:
                             break
                         survived = t
-                        # The turn-back set holds the prediction: it fails no later.
-                        if survived_back == t - 1 and gb >= collision_radius:
+                        if ok_back:
                             survived_back = t
+                        elif best == horizon and survived_back <= best_back:
+                            break  # this continuation can no longer raise either number
                     best = max(best, survived)
                     best_back = max(best_back, survived_back)
                     if (best_back if turnback else best) == horizon:
