@@ -49,21 +49,26 @@ class GeodesicField:
         # Blocked cells take the value of their nearest drivable cell plus the distance to it,
         # so lookups just inside an inflated obstacle (a robot touching it) stay meaningful.
         dist, idx = ndimage.distance_transform_edt(self.blocked, return_indices=True)
-        self._near_r, self._near_c = idx
-        self._near_d = dist * res
+        self._blocked_flat = np.flatnonzero(self.blocked)
+        self._nearest_flat = np.ravel_multi_index(tuple(idx), self.shape).ravel()[
+            self._blocked_flat
+        ]
+        self._near_d = (dist * res).ravel()[self._blocked_flat]
 
     def compute(self, gx: float, gy: float) -> np.ndarray:
         """Distance map (metres, float32, ``shape``) from every cell to the goal ``(gx, gy)``.
 
         Cells cut off from the goal get ``inf``.
         """
-        phi = np.hypot(self.X - gx, self.Y - gy) - 0.75 * self.res
+        straight = np.hypot(self.X - gx, self.Y - gy)
+        phi = straight - 0.75 * self.res
         if (phi >= 0).all():  # the goal between cell centres: make sure a zero contour exists
             phi = phi - phi.min() - 1e-9
         d = skfmm.distance(np.ma.MaskedArray(phi, self.blocked), dx=self.res)
         field = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
-        field = np.where(phi < 0, np.hypot(self.X - gx, self.Y - gy), field + 0.75 * self.res)
-        field = field[self._near_r, self._near_c] + self._near_d
+        field = np.where(phi < 0, straight, field + 0.75 * self.res)
+        flat = field.reshape(-1)  # blocked cells: their nearest drivable cell's value + distance
+        flat[self._blocked_flat] = flat[self._nearest_flat] + self._near_d
         return field.astype(np.float32)
 
     def lookup(self, field: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
