@@ -1,0 +1,99 @@
+"""Time one PPO minibatch step (forward, backward, gradient clipping, Adam) of our actor-critic
+beside the same network built from plain torch layers (``nn.Tanh``, ``nn.Linear`` heads, as
+Stable-Baselines3 builds it), alternated in one process.
+
+    python benchmarks/update_step.py [--rows 1024 2048] [--repeats 7] [--json out.json]
+
+Prints the median milliseconds per step of each and their ratio. The loss is PPO-S's: clipped
+surrogate, entropy and value loss over random observations, actions and advantages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import statistics
+import time
+
+import torch
+from torch import nn
+
+from deconav.agents.activations import FastTanh
+from deconav.agents.config import PPOConfig
+from deconav.agents.cpu import configure_small_networks
+from deconav.agents.networks import ActorCritic, HeadLinear
+from deconav.bench.sim import cpu_model
+
+
+def plain_twin(agent: ActorCritic) -> ActorCritic:
+    """A copy of ``agent`` with torch's tanh and plain ``nn.Linear`` heads."""
+    twin = copy.deepcopy(agent)
+    for module in list(twin.modules()):
+        for name, child in list(module.named_children()):
+            if isinstance(child, FastTanh):
+                setattr(module, name, nn.Tanh())
+            elif isinstance(child, HeadLinear):
+                plain = nn.Linear(child.in_features, child.out_features)
+                plain.load_state_dict(child.state_dict())
+                setattr(module, name, plain)
+    return twin
+
+
+def step_time(agent: ActorCritic, rows: int, steps: int = 40, repeats: int = 7) -> float:
+    """Median milliseconds of one minibatch step over ``repeats`` timings of ``steps`` steps."""
+    opt = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5, fused=True)
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(rows, 30, generator=g)
+    act = torch.randint(0, 15, (rows,), generator=g)
+    old_logp = torch.randn(rows, generator=g) - 3
+    adv, ret = torch.randn(rows, generator=g), torch.randn(rows, generator=g)
+
+    def step() -> None:
+        head, _, _ = agent.policy(obs)
+        logp, entropy = agent.log_prob_entropy(head, act)
+        ratio = (logp - old_logp).exp()
+        pg = torch.max(-adv * ratio, -adv * ratio.clamp(0.8, 1.2)).mean()
+        v, _ = agent.values(obs)
+        loss = pg - 0.01 * entropy.mean() + 0.5 * ((v - ret) ** 2).mean()
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(agent.parameters(), 0.5)
+        opt.step()
+
+    for _ in range(10):
+        step()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step()
+        times.append((time.perf_counter() - t0) / steps * 1e3)
+    return statistics.median(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", type=int, nargs="+", default=[1024, 2048])
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--json", help="also write the results here")
+    args = ap.parse_args()
+    configure_small_networks()
+    agent = ActorCritic(30, 15, PPOConfig())  # PPO-S's 128-128 tanh actor and critic
+    twin = plain_twin(agent)
+    res = {"cpu": cpu_model(), "date": time.strftime("%Y-%m-%d %H:%M"), "rows": {}}
+    for rows in args.rows:
+        ours, plain = [], []
+        for _ in range(3):  # alternated, so both see the same machine load
+            ours.append(step_time(agent, rows, repeats=args.repeats))
+            plain.append(step_time(twin, rows, repeats=args.repeats))
+        o, p = statistics.median(ours), statistics.median(plain)
+        res["rows"][rows] = {"ours_ms": o, "plain_torch_ms": p, "speedup": p / o}
+        print(f"{rows:5d} rows: ours {o:6.2f} ms, plain torch layers {p:6.2f} ms, {p / o:.2f}x")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
