@@ -395,8 +395,7 @@ def _survival_reference(core, k, reflect):
     the steps clear of the map and of every tracked disc on its prediction (survived) and on its
     turn-back set (survived_back, a prefix of the same steps); the best of each over the
     continuations."""
-    from deconav.envs.lookahead import _arc_step
-    from deconav.sim.kernels import _bounce, _clearance_at
+    from deconav.sim.kernels import _bounce, _clearance_at, _unicycle_step
 
     s, cfg, robot = core.sim, core.config, core.world.robot
     H, dt, cr = cfg.action_lookahead, core.world.episode.dt, robot.collision_radius
@@ -426,7 +425,7 @@ def _survival_reference(core, k, reflect):
     limits = (dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max)
     out = np.zeros(2 * len(acts))
     for a, (va, wa) in enumerate(acts):
-        state = _arc_step.py_func(*s.pose[k], *s.vel[k], va, wa, *limits)
+        state = _unicycle_step.py_func(*s.pose[k], *s.vel[k], va, wa, *limits)
         ok, back = clear(state[0], state[1], 1)
         best = best_back = 0
         if ok:
@@ -434,7 +433,7 @@ def _survival_reference(core, k, reflect):
                 x = state
                 survived, survived_back, alive_back = 1, int(back), back
                 for t in range(2, H + 1):
-                    x = _arc_step.py_func(*x, vc, wc, *limits)
+                    x = _unicycle_step.py_func(*x, vc, wc, *limits)
                     ok_t, back_t = clear(x[0], x[1], t)
                     if not ok_t:
                         break

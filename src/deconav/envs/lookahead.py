@@ -36,28 +36,11 @@ so for them the prediction is the truth; workers on routes still turn at waypoin
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
-from deconav.sim.kernels import _bounce, _clearance_at  # the simulator's own motion and lookup
-
-
-@njit(cache=True)
-def _arc_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
-    """The simulator's command clipping and exact arc (as ``sim.kernels._step_envs``)."""
-    v = min(max(min(max(cmd_v, 0.0), v_max), v - dv_max), v + dv_max)
-    w = min(max(min(max(cmd_w, -w_max), w_max), w - dw_max), w + dw_max)
-    if abs(w) > 1e-9:
-        th2 = th + w * dt
-        x += v / w * (math.sin(th2) - math.sin(th))
-        y -= v / w * (math.cos(th2) - math.cos(th))
-        th = th2
-    else:
-        x += v * dt * math.cos(th)
-        y += v * dt * math.sin(th)
-    return x, y, th, v, w
+# The simulator's own motion (robot and discs) and clearance lookup.
+from deconav.sim.kernels import _bounce, _clearance_at, _unicycle_step
 
 
 @njit(cache=True)
@@ -136,7 +119,7 @@ def action_survival(
                     future[j, t, 0] = start[j, 0] + u_disc[j, 0] * (dt * t)
                     future[j, t, 1] = start[j, 1] + u_disc[j, 1] * (dt * t)
         for a in range(n_act):
-            x1, y1, th1, v1, w1 = _arc_step(
+            x1, y1, th1, v1, w1 = _unicycle_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
                 actions[a, 0], actions[a, 1], dt, v_max, w_max, dv_max, dw_max,
             )  # fmt: skip
@@ -157,7 +140,7 @@ def action_survival(
                     survived = 1
                     survived_back = first_back
                     for t in range(2, horizon + 1):
-                        x, y, th, v, w = _arc_step(
+                        x, y, th, v, w = _unicycle_step(
                             x, y, th, v, w, actions[c, 0], actions[c, 1],
                             dt, v_max, w_max, dv_max, dw_max,
                         )  # fmt: skip

@@ -514,6 +514,24 @@ def _sample_point(cands, rng, i, res):
 
 
 @njit(cache=True, fastmath=_FAST)
+def _unicycle_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
+    """One control period of the robot: ``(x, y, theta, v, w)`` after the command.
+
+    The command is clipped to the velocity limits and, from the current ``(v, w)``, to the
+    acceleration limits (``dv_max``, ``dw_max`` per period); the pose follows the exact unicycle
+    arc (a line when w = 0). Theta is not wrapped. The simulator and the lookahead
+    (:mod:`deconav.envs.lookahead`) both step with this."""
+    v = min(max(min(max(cmd_v, 0.0), v_max), v - dv_max), v + dv_max)
+    w = min(max(min(max(cmd_w, -w_max), w_max), w - dw_max), w + dw_max)
+    if abs(w) > 1e-9:
+        th2 = th + w * dt
+        x += v / w * (math.sin(th2) - math.sin(th))
+        y -= v / w * (math.cos(th2) - math.cos(th))
+        return x, y, th2, v, w
+    return x + v * dt * math.cos(th), y + v * dt * math.sin(th), th, v, w
+
+
+@njit(cache=True, fastmath=_FAST)
 def _step_envs(
     lo, hi, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
     clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
@@ -529,25 +547,12 @@ def _step_envs(
     """
     for i in range(lo, hi):
         n_disc = disc_pos.shape[1]
-        # Velocity command, clipped to limits and optional acceleration limits.
-        v = min(max(cmd[i, 0], 0.0), v_max)
-        w = min(max(cmd[i, 1], -w_max), w_max)
-        v = min(max(v, vel[i, 0] - dv_max), vel[i, 0] + dv_max)
-        w = min(max(w, vel[i, 1] - dw_max), vel[i, 1] + dw_max)
+        x, y, th2, v, w = _unicycle_step(
+            pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1], cmd[i, 0], cmd[i, 1],
+            dt, v_max, w_max, dv_max, dw_max,
+        )  # fmt: skip
         vel[i, 0] = v
         vel[i, 1] = w
-        # Exact unicycle integration over the period (an arc, or a line when w = 0).
-        x = pose[i, 0]
-        y = pose[i, 1]
-        th = pose[i, 2]
-        if abs(w) > 1e-9:
-            th2 = th + w * dt
-            x += v / w * (math.sin(th2) - math.sin(th))
-            y -= v / w * (math.cos(th2) - math.cos(th))
-        else:
-            th2 = th
-            x += v * dt * math.cos(th)
-            y += v * dt * math.sin(th)
         path_len[i] += v * dt  # arc length driven
         pose[i, 0] = x
         pose[i, 1] = y
