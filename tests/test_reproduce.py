@@ -96,6 +96,10 @@ def test_reproduce_smoke_writes_a_complete_report(tmp_path):
                     "Aggregate over environment 1", "Every evaluation", "Which of the paper's claims held", "One episode per method"):  # fmt: skip
         assert f"## {section}" in report
     assert "missing" not in report
+    # Beyond the paper: the shipped dynamic-scene models, evaluated beside the paper's methods.
+    for scenario in ("env1-dynamic", "env2-dynamic"):
+        assert re.search(rf"\| {scenario} \| PPO-SCA with tracks and lookahead \(shipped", report)
+        assert (out / "evals" / scenario / "shipped-ppo-sca-lookahead-4.json").is_file()
     for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):
         assert (out / target).is_file(), target
     for row in ("| PPO-S | 94.0 |", "| DDPG | 80.0 |", "| A* | 66.0 |", "| RRT | 42.0 |"):

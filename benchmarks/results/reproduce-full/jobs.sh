@@ -103,6 +103,8 @@ deconav eval env1-dynamic astar --episodes 1000 --seed 0 --json > benchmarks/res
 deconav eval env1-dynamic astar-replan --episodes 1000 --seed 0 --json > benchmarks/results/reproduce-full/evals/env1-dynamic/astar-replan-1000.json
 deconav eval env2-dynamic astar --episodes 1000 --seed 0 --json > benchmarks/results/reproduce-full/evals/env2-dynamic/astar-1000.json
 deconav eval env2-dynamic astar-replan --episodes 1000 --seed 0 --json > benchmarks/results/reproduce-full/evals/env2-dynamic/astar-replan-1000.json
+deconav eval env1-dynamic /work/main/models/env1-dynamic/ppo-sca-lookahead --episodes 1000 --seed 0 --json > benchmarks/results/reproduce-full/evals/env1-dynamic/shipped-ppo-sca-lookahead-1000.json
+deconav eval env2-dynamic /work/main/models/env2-dynamic/ppo-sca-lookahead --episodes 1000 --seed 0 --json > benchmarks/results/reproduce-full/evals/env2-dynamic/shipped-ppo-sca-lookahead-1000.json
 deconav render env2-static benchmarks/results/reproduce-full/runs/env2-static/ppo-s-s0 --seed 1 --out benchmarks/results/reproduce-full/pictures/env2-static-ppo-s.png
 deconav render env2-static benchmarks/results/reproduce-full/runs/env2-static/ppo-sca-s0 --seed 1 --out benchmarks/results/reproduce-full/pictures/env2-static-ppo-sca.png
 deconav render env2-static benchmarks/results/reproduce-full/runs/env2-static/ddpg-s0 --seed 1 --out benchmarks/results/reproduce-full/pictures/env2-static-ddpg.png

@@ -29,11 +29,19 @@ def _rliable():
 
 
 def _estimates(library, scores, func, reps: int, seed: int):
-    with warnings.catch_warnings():  # arch's notice that it will drop RandomState
-        warnings.simplefilter("ignore", FutureWarning)
-        return library.get_interval_estimates(
-            scores, func, reps=reps, random_state=np.random.RandomState(seed)
-        )
+    # rliable's StratifiedBootstrap resamples with numpy's global generator (np.random.choice),
+    # whatever random_state says (rliable 1.2 with arch 7): seed that one too, then restore it,
+    # or every report rebuilt from the same results has different intervals.
+    state = np.random.get_state()  # noqa: NPY002 (the global generator is the point)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():  # arch's notice that it will drop RandomState
+            warnings.simplefilter("ignore", FutureWarning)
+            return library.get_interval_estimates(
+                scores, func, reps=reps, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,14 @@ from deconav.evaluation.reproduce import (
     PAPER_TABLE_I,
     PICTURES,
     PLANNERS,
+    SHIPPED,
     TRAINING,
     Layout,
     Profile,
+    shipped_model,
 )
+
+_SHIPPED_NOTE = "map-based cues in the observation; recipe in its info.json"
 
 
 def _curves(layout: Layout, profile: Profile, scenario: str, algos, column: str, smooth=1):
@@ -309,20 +313,24 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         "|---|---|---|---|---|---|",
     ]
     for scenario in ("env1-dynamic", "env2-dynamic"):
+        rows = []  # (label, summary, controller argument)
         for method in ("ppo-sa", "astar", "astar-replan"):
-            s = res.method(scenario, method, ep)
-            ctrl = (
-                _shown(layout.run(scenario, method, profile.seeds[0]))
-                if method in TRAINING[scenario]
-                else method
-            )
+            trained = method in TRAINING[scenario]
+            ctrl = _shown(layout.run(scenario, method, profile.seeds[0])) if trained else method
+            rows.append((LABEL[method], res.method(scenario, method, ep), ctrl))
+        for name in SHIPPED.get(scenario, ()):
+            path = shipped_model(scenario, name)
+            if path is not None:
+                label = f"{LABEL[name]} (shipped, beyond the paper: {_SHIPPED_NOTE})"
+                rows.append((label, res.one(scenario, f"shipped-{name}", ep), _shown(path)))
+        for label, s, ctrl in rows:
             cmd = f"`deconav eval {scenario} {ctrl} --episodes {ep} --seed 0`"
             if s is None:
-                lines.append(f"| {scenario} | {LABEL[method]} | missing | | | {cmd} |")
+                lines.append(f"| {scenario} | {label} | missing | | | {cmd} |")
                 continue
             lo, hi = s["success_ci95"]
             lines.append(
-                f"| {scenario} | {LABEL[method]} | {pct(s['success_rate'])} ({pct(lo)} - "
+                f"| {scenario} | {label} | {pct(s['success_rate'])} ({pct(lo)} - "
                 f"{pct(hi)}) | {pct(s['collision_rate'])} | {pct(s['timeout_rate'])} | {cmd} |"
             )
         rl, rp = res.method(scenario, "ppo-sa", ep), res.method(scenario, "astar-replan", ep)

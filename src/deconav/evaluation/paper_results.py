@@ -25,6 +25,7 @@ LABEL = {
     "rrt": "RRT",
     "rrt-connect": "RRT-Connect",
     "rrt-star": "RRT*",
+    "ppo-sca-lookahead": "PPO-SCA with tracks and lookahead",
 }
 
 

@@ -9,6 +9,8 @@ numbers it produced, and saved as ``DIR/jobs.sh`` for other backends):
 - evaluation of every run on the held-out suite (suite seed 0, disjoint from the training
   evaluation seeds), and of A*, RRT-Connect, RRT*, RRT on both static scenarios and replanning A*
   on both dynamic ones; a 50-episode suite on env2-static mirrors Table I;
+- evaluation of the shipped models that go beyond the paper on the dynamic scenes (obstacle
+  tracks and the action lookahead in the observation; ``SHIPPED``), when the checkout has them;
 - one trajectory picture per method.
 
 Profiles: ``full`` (the budgets our measurements need, hours), ``quick`` (same code path, fewer
@@ -41,6 +43,21 @@ PLANNERS = {
     "env1-dynamic": ("astar", "astar-replan"),
     "env2-dynamic": ("astar", "astar-replan"),
 }
+SHIPPED = {
+    "env1-dynamic": ("ppo-sca-lookahead",),
+    "env2-dynamic": ("ppo-sca-lookahead",),
+}
+"""Beyond the paper: shipped models of the dynamic scenes whose observation adds obstacle tracks
+and the action lookahead (docs/benchmarks.md). They are evaluated beside the paper's methods,
+not retrained (20-75 min per seed); their ``info.json`` holds the commands that made them."""
+
+
+def shipped_model(scenario: str, name: str) -> Path | None:
+    """``models/SCENARIO/NAME`` of this checkout, or None (an installed package has none)."""
+    path = Path(__file__).resolve().parents[3] / "models" / scenario / name
+    return path if (path / "model.pt").is_file() else None
+
+
 PICTURES = {
     "env2-static": ("ppo-s", "ppo-sca", "ddpg", "astar", "rrt-connect", "rrt-star", "rrt"),
     "env1-dynamic": ("ppo-sa", "astar-replan"),
@@ -184,6 +201,11 @@ def _methods(profile: Profile, layout: Layout):
     for scenario, planners in PLANNERS.items():
         for planner in planners:
             yield scenario, planner, planner
+    for scenario, names in SHIPPED.items():
+        for name in names:
+            path = shipped_model(scenario, name)
+            if path is not None:
+                yield scenario, f"shipped-{name}", str(path)
 
 
 def reproduce(profile_name: str, out: str | Path, workers: int = 2, echo=print) -> Path:
