@@ -445,15 +445,18 @@ def _survival_reference(core, k, reflect):
     return out
 
 
-@pytest.mark.parametrize("reflect", [False, True])
-def test_switching_turnback_lookahead_equals_its_definition(reflect):
-    """The compiled search (pruned, squared distances) against the plain definition above, on
-    random states of env2-dynamic with every option on."""
+@pytest.mark.parametrize("reflect, accel", [(False, False), (True, False), (False, True)])
+def test_switching_turnback_lookahead_equals_its_definition(reflect, accel):
+    """The compiled search (pruned, squared distances, held paths composed from one path per
+    command) against the plain definition above, step by step, on random states of env2-dynamic
+    with every option on; with acceleration limits the paths are stepped as they go."""
     from deconav.envs.core import NavCore
 
     opts = dict(obstacle_tracks=3, action_lookahead=20, lookahead_switch=True)
     core = NavCore("env2-dynamic", 4, seed=5, lookahead_turnback=True, lookahead_reflect=reflect,
                    **opts)  # fmt: skip
+    if accel:  # 0.5 m/s^2 and 3 rad/s^2 at 0.2 s a step: commands take a few steps to reach
+        core.sim.dv_max, core.sim.dw_max = 0.1, 0.6
     core.reset()
     from deconav.sim.kernels import clearance_many
 

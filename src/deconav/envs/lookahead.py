@@ -18,7 +18,9 @@ gets the numbers, not a choice: it still decides, from one frame, what to do wit
 the tracker of ``obstacle_tracks`` (discs active and within lidar range, occlusion ignored) and
 the static map's clearance field, so like ``path_hint`` it is a map-based cue, not the paper's
 observation. Cost: ``A * H`` arc steps per environment and step (up to ``A * A * H`` with
-``switch``; a continuation that survives the whole horizon ends the search for its action).
+``switch``; a continuation that survives the whole horizon ends the search for its action, one
+that can no longer raise either number is dropped); without binding acceleration limits each
+step of a held command is a rotation and shift of a path computed once per call.
 
 A constant-velocity prediction is wrong exactly where it matters most: a worker who turns back at
 the end of a route, or a cart off a wall, closes on a robot that was following or passing behind
@@ -35,6 +37,8 @@ so for them the prediction is the truth; workers on routes still turn at waypoin
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numba import njit
@@ -98,6 +102,19 @@ def action_survival(
     reach2 = np.empty(n_disc)
     p = np.empty((1, 1, 2))  # _bounce's layout: (environment, disc, xy)
     u = np.empty((1, 1, 2))
+    # Where acceleration limits never bind, the path of a held command from any pose is that pose
+    # composed with one fixed path per command: step each once from the origin here, then rotate
+    # and shift it (no sine or cosine per step in the search).
+    fixed = dv_max >= v_max and dw_max >= 2.0 * w_max
+    path = np.zeros((n_act, horizon + 1, 2))
+    if fixed:
+        for c in range(n_act):
+            x, y, th, v, w = 0.0, 0.0, 0.0, 0.0, 0.0
+            for t in range(1, horizon + 1):
+                x, y, th, v, w = _unicycle_step(x, y, th, v, w, actions[c, 0], actions[c, 1],
+                                                dt, v_max, w_max, dv_max, dw_max)  # fmt: skip
+                path[c, t, 0] = x
+                path[c, t, 1] = y
     for k in range(rows.shape[0]):
         i = rows[k]
         n_seen = 0
@@ -134,16 +151,24 @@ def action_survival(
                         best_back = 1
             if best == 1:
                 first_back = best_back  # 0 or 1: clear after the first step or not
+                cos1 = math.cos(th1)
+                sin1 = math.sin(th1)
                 for jj in range(n_act if switch else 1):
                     c = (a + jj) % n_act  # a itself first
                     x, y, th, v, w = x1, y1, th1, v1, w1
                     survived = 1
                     survived_back = first_back
                     for t in range(2, horizon + 1):
-                        x, y, th, v, w = _unicycle_step(
-                            x, y, th, v, w, actions[c, 0], actions[c, 1],
-                            dt, v_max, w_max, dv_max, dw_max,
-                        )  # fmt: skip
+                        if fixed:
+                            px = path[c, t - 1, 0]
+                            py = path[c, t - 1, 1]
+                            x = x1 + cos1 * px - sin1 * py
+                            y = y1 + sin1 * px + cos1 * py
+                        else:
+                            x, y, th, v, w = _unicycle_step(
+                                x, y, th, v, w, actions[c, 0], actions[c, 1],
+                                dt, v_max, w_max, dv_max, dw_max,
+                            )  # fmt: skip
                         # The turn-back set holds the prediction: it fails no later, so it is
                         # tested only while it has held at every step so far.
                         ok, ok_back = _clear(x, y, t, clear, ox, oy, inv_res, collision_radius,
