@@ -88,7 +88,8 @@ def fast_tanh(x: torch.Tensor) -> torch.Tensor:
         return torch.tanh(x)
     if torch.is_grad_enabled() and x.requires_grad:
         return _FastTanhFunction.apply(x)
-    y = torch.empty(x.shape)  # no graph to record: skip autograd's bookkeeping (20 us a call)
+    # No graph to record: skip autograd's bookkeeping (20 us a call).
+    y = torch.empty(x.shape, dtype=torch.float32)
     _tanh_kernel(_flat(x.contiguous()), _flat(y))
     return y
 
