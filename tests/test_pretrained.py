@@ -69,8 +69,8 @@ def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
 @pytest.mark.slow
 def test_the_env2_lookahead_policy_does_what_its_record_says():
     """The 4 s turn-back, reflecting lookahead policy, alone, on the first 200 episodes of its
-    recorded 1000-episode suite (90.4 % over the 1000, 90.5 % over these 200 when it was
-    recorded): catches any change to the observation it was trained on."""
+    recorded 1000-episode suite (90.4 % over the 1000 when trained, 90.3 % re-measured after the
+    turn-back fix): catches any change to the observation it was trained on."""
     d = MODELS / "env2-dynamic" / "ppo-sca-lookahead"
     recorded = json.loads((d / "eval.json").read_text())["success_rate"]
     assert recorded >= 0.9

@@ -49,11 +49,11 @@ from deconav.sim.kernels import _bounce, _clearance_at, _unicycle_step
 
 @njit(cache=True)
 def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, start, vel, reach2,
-           span, back):  # fmt: skip
+           dt, back):  # fmt: skip
     """Whether the robot at (x, y) is clear after t steps: ``(on the prediction, if discs may
     turn back)``. A tracked disc j is predicted at ``future[j, t]`` (p + u t dt, or bounced off
     walls with ``reflect``); one that may turn back at any moment is anywhere on the segment from
-    p - u span to p + u span, span = t dt (the union over the moments). Compared squared against
+    p - u t dt to p + u t dt (the union over the moments). Compared squared against
     ``reach2[j] = (collision radius + disc radius)**2``: no square roots. The turn-back value is
     computed only when ``back`` asks for it (False otherwise)."""
     if _clearance_at(clear, ox, oy, inv_res, x, y) < collision_radius:
@@ -67,6 +67,7 @@ def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, st
             break
     if not (back and ok):
         return ok, False
+    span = dt * t
     for j in range(n_seen):
         px = start[j, 0]
         py = start[j, 1]
@@ -172,7 +173,7 @@ def action_survival(
                         # The turn-back set holds the prediction: it fails no later, so it is
                         # tested only while it has held at every step so far.
                         ok, ok_back = _clear(x, y, t, clear, ox, oy, inv_res, collision_radius,
-                                             n_seen, future, start, u_disc, reach2, dt * t,
+                                             n_seen, future, start, u_disc, reach2, dt,
                                              turnback and survived_back == t - 1)  # fmt: skip
                         if not ok:
                             break

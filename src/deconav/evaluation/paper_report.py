@@ -18,11 +18,10 @@ from deconav.evaluation.reproduce import (
     PAPER_TABLE_I,
     PICTURES,
     PLANNERS,
-    SHIPPED,
     TRAINING,
     Layout,
     Profile,
-    shipped_model,
+    shipped_models,
 )
 
 _SHIPPED_NOTE = "map-based cues in the observation; recipe in its info.json"
@@ -318,11 +317,9 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             trained = method in TRAINING[scenario]
             ctrl = _shown(layout.run(scenario, method, profile.seeds[0])) if trained else method
             rows.append((LABEL[method], res.method(scenario, method, ep), ctrl))
-        for name in SHIPPED.get(scenario, ()):
-            path = shipped_model(scenario, name)
-            if path is not None:
-                label = f"{LABEL[name]} (shipped, beyond the paper: {_SHIPPED_NOTE})"
-                rows.append((label, res.one(scenario, f"shipped-{name}", ep), _shown(path)))
+        for name, shipped, path in shipped_models(scenario):
+            label = f"{LABEL[name]} (shipped, beyond the paper: {_SHIPPED_NOTE})"
+            rows.append((label, res.one(scenario, shipped, ep), _shown(path)))
         for label, s, ctrl in rows:
             cmd = f"`deconav eval {scenario} {ctrl} --episodes {ep} --seed 0`"
             if s is None:

@@ -52,10 +52,13 @@ and the action lookahead (docs/benchmarks.md). They are evaluated beside the pap
 not retrained (20-75 min per seed); their ``info.json`` holds the commands that made them."""
 
 
-def shipped_model(scenario: str, name: str) -> Path | None:
-    """``models/SCENARIO/NAME`` of this checkout, or None (an installed package has none)."""
-    path = Path(__file__).resolve().parents[3] / "models" / scenario / name
-    return path if (path / "model.pt").is_file() else None
+def shipped_models(scenario: str):
+    """``(name, method, path)`` of each ``SHIPPED`` model of ``scenario`` that this checkout has
+    (``models/SCENARIO/NAME``; an installed package has none); ``method`` names its evaluation."""
+    for name in SHIPPED.get(scenario, ()):
+        path = Path(__file__).resolve().parents[3] / "models" / scenario / name
+        if (path / "model.pt").is_file():
+            yield name, f"shipped-{name}", path
 
 
 PICTURES = {
@@ -201,11 +204,9 @@ def _methods(profile: Profile, layout: Layout):
     for scenario, planners in PLANNERS.items():
         for planner in planners:
             yield scenario, planner, planner
-    for scenario, names in SHIPPED.items():
-        for name in names:
-            path = shipped_model(scenario, name)
-            if path is not None:
-                yield scenario, f"shipped-{name}", str(path)
+    for scenario in SHIPPED:
+        for _, method, path in shipped_models(scenario):
+            yield scenario, method, str(path)
 
 
 def reproduce(profile_name: str, out: str | Path, workers: int = 2, echo=print) -> Path:
