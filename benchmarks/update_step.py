@@ -1,10 +1,11 @@
 """Time one PPO minibatch step (forward, backward, gradient clipping, Adam) of our actor-critic
 beside the same network built from plain torch layers (``nn.Tanh``, ``nn.Linear`` heads, as
-Stable-Baselines3 builds it), alternated in one process.
+Stable-Baselines3 builds it), and ours with the critic's half of the step in a second thread
+(the trainer's ``update_threads = 2``), alternated in one process.
 
     python benchmarks/update_step.py [--rows 1024 2048] [--repeats 7] [--json out.json]
 
-Prints the median milliseconds per step of each and their ratio. The loss is PPO-S's: clipped
+Prints the median milliseconds per step of each and the ratios. The loss is PPO-S's: clipped
 surrogate, entropy and value loss over random observations, actions and advantages.
 """
 
@@ -15,6 +16,7 @@ import copy
 import json
 import statistics
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import torch
 from torch import nn
@@ -40,8 +42,15 @@ def plain_twin(agent: ActorCritic) -> ActorCritic:
     return twin
 
 
-def step_time(agent: ActorCritic, rows: int, steps: int = 40, repeats: int = 7) -> float:
-    """Median milliseconds of one minibatch step over ``repeats`` timings of ``steps`` steps."""
+def step_time(
+    agent: ActorCritic,
+    rows: int,
+    steps: int = 40,
+    repeats: int = 7,
+    pool: ThreadPoolExecutor | None = None,
+) -> float:
+    """Median milliseconds of one minibatch step over ``repeats`` timings of ``steps`` steps;
+    with ``pool``, the critic's forward and backward run there beside the actor's."""
     opt = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5, fused=True)
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(rows, 30, generator=g)
@@ -49,15 +58,19 @@ def step_time(agent: ActorCritic, rows: int, steps: int = 40, repeats: int = 7) 
     old_logp = torch.randn(rows, generator=g) - 3
     adv, ret = torch.randn(rows, generator=g), torch.randn(rows, generator=g)
 
+    def critic() -> None:
+        v, _ = agent.values(obs)
+        (0.5 * ((v - ret) ** 2).mean()).backward()
+
     def step() -> None:
+        opt.zero_grad(set_to_none=True)
+        beside = pool.submit(critic) if pool is not None else None
         head, _, _ = agent.policy(obs)
         logp, entropy = agent.log_prob_entropy(head, act)
         ratio = (logp - old_logp).exp()
         pg = torch.max(-adv * ratio, -adv * ratio.clamp(0.8, 1.2)).mean()
-        v, _ = agent.values(obs)
-        loss = pg - 0.01 * entropy.mean() + 0.5 * ((v - ret) ** 2).mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
+        (pg - 0.01 * entropy.mean()).backward()
+        beside.result() if beside is not None else critic()
         nn.utils.clip_grad_norm_(agent.parameters(), 0.5)
         opt.step()
 
@@ -82,14 +95,26 @@ def main() -> None:
     agent = ActorCritic(30, 15, PPOConfig())  # PPO-S's 128-128 tanh actor and critic
     twin = plain_twin(agent)
     res = {"cpu": cpu_model(), "date": time.strftime("%Y-%m-%d %H:%M"), "rows": {}}
+    pool = ThreadPoolExecutor(1, initializer=torch.set_flush_denormal, initargs=(True,))
+    torch.set_flush_denormal(True)  # as the trainer
     for rows in args.rows:
-        ours, plain = [], []
-        for _ in range(3):  # alternated, so both see the same machine load
+        ours, plain, split = [], [], []
+        for _ in range(3):  # alternated, so all see the same machine load
             ours.append(step_time(agent, rows, repeats=args.repeats))
             plain.append(step_time(twin, rows, repeats=args.repeats))
-        o, p = statistics.median(ours), statistics.median(plain)
-        res["rows"][rows] = {"ours_ms": o, "plain_torch_ms": p, "speedup": p / o}
-        print(f"{rows:5d} rows: ours {o:6.2f} ms, plain torch layers {p:6.2f} ms, {p / o:.2f}x")
+            split.append(step_time(agent, rows, repeats=args.repeats, pool=pool))
+        o, p, s = statistics.median(ours), statistics.median(plain), statistics.median(split)
+        res["rows"][rows] = {
+            "ours_ms": o,
+            "plain_torch_ms": p,
+            "ours_update_threads_2_ms": s,
+            "speedup": p / o,
+            "speedup_update_threads_2": o / s,
+        }
+        print(
+            f"{rows:5d} rows: ours {o:6.2f} ms, plain torch layers {p:6.2f} ms ({p / o:.2f}x); "
+            f"critic beside actor {s:6.2f} ms ({o / s:.2f}x ours)"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=1)

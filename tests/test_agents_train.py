@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -92,6 +93,46 @@ def test_resume_continues_identically(tmp_path):
     assert learning_rows(read_metrics(straight)) == learning_rows(read_metrics(split))
 
 
+@pytest.mark.parametrize(
+    "algo, changes",
+    [
+        ("ppo-sca", {}),  # credit assignment and auxiliary heads: every loss term
+        ("ppo-s", {"action_type": "continuous"}),
+        ("ppo-s", {"target_kl": 1e-7}),  # early stops, with the critic's half in flight
+    ],
+)
+def test_two_update_threads_train_bitwise_like_one(tmp_path, monkeypatch, algo, changes):
+    import deconav.agents.ppo as ppo
+
+    threads = set()
+    critic_backward = ppo._critic_backward
+
+    def recording(*args):
+        threads.add(threading.current_thread().name)
+        return critic_backward(*args)
+
+    monkeypatch.setattr(ppo, "_critic_backward", recording)
+    runs = {}
+    for n in (1, 2):
+        out = tmp_path / str(n)
+        train(
+            "env1-static",
+            tiny(algo, steps=4 * 256, update_threads=n, **changes),
+            out,
+            progress=False,
+        )
+        runs[n] = (state_dict(out), learning_rows(read_metrics(out)))
+    assert any(name.startswith("deconav-critic") for name in threads)  # the split really ran
+    assert threading.current_thread().name in threads
+    (a, rows_a), (b, rows_b) = runs[1], runs[2]
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    assert rows_a == rows_b
+    if "target_kl" in changes:
+        assert any(int(r["epochs_done"]) < TINY["update_epochs"] for r in rows_a)
+
+
 def test_checkpoint_is_loaded_weights_only_and_refuses_foreign_files(tmp_path, capsys):
     out = tmp_path / "run"
     train("env1-static", tiny("ppo-s", steps=256), out, progress=False)
@@ -170,6 +211,7 @@ def test_model_on_other_observations_is_refused(tmp_path, capsys):
         (["train", "env1-static", "--set", "no_such_key=1"], "no_such_key"),
         (["train", "env1-static", "--set", "lr=fast"], "lr"),
         (["train", "env1-static", "--set", "sim_threads=0"], "sim_threads"),
+        (["train", "env1-static", "--set", "update_threads=3"], "update_threads"),
         (["train", "no-such-scenario", "--steps", "256"], "no-such-scenario"),
         (["eval", "env1-static", "/no/such/run"], "/no/such/run"),
     ],

@@ -26,11 +26,12 @@ _A1, _A3, _A5, _A7 = _F(4.89352455891786e-03), _F(6.37261928875436e-04), _F(1.48
 _A9, _A11, _A13 = _F(-8.60467152213735e-11), _F(2.00018790482477e-13), _F(-2.76076847742355e-16)
 _B0, _B2, _B4, _B6 = _F(4.89352518554385e-03), _F(2.26843463243900e-03), _F(1.18534705686654e-04), _F(1.19825839466702e-06)  # fmt: skip
 
-# No "nnan": a NaN input must stay NaN (a diverged network should look diverged).
+# No "nnan": a NaN input must stay NaN (a diverged network should look diverged). The kernels
+# release the GIL: with update_threads = 2 the critic's run in a second thread beside the actor's.
 _MATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
-@nb.njit(cache=True, fastmath=_MATH, boundscheck=False, error_model="numpy")
+@nb.njit(cache=True, nogil=True, fastmath=_MATH, boundscheck=False, error_model="numpy")
 def _tanh_kernel(x: np.ndarray, y: np.ndarray) -> None:
     for i in range(x.size):
         v = x[i]
@@ -49,7 +50,7 @@ def _tanh_kernel(x: np.ndarray, y: np.ndarray) -> None:
         y[i] = t if v == v else v  # NaN in, NaN out
 
 
-@nb.njit(cache=True, fastmath=_MATH, boundscheck=False)
+@nb.njit(cache=True, nogil=True, fastmath=_MATH, boundscheck=False)
 def _tanh_grad_kernel(grad: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
     for i in range(grad.size):
         out[i] = grad[i] * (_F(1.0) - y[i] * y[i])

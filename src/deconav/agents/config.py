@@ -167,6 +167,13 @@ class PPOConfig:
     """Threads of the simulator's compiled step (the networks always use one). One leaves the
     other core to a second run: with two threads each, two runs side by side on 2 cores went
     5.5x slower (docs/benchmarks.md); alone, a second thread gains a few per cent at most."""
+    update_threads: int = 2
+    """1 or 2. With 2 the critic's half of each minibatch step (forward, value losses, backward)
+    runs in a second thread beside the actor's half. The networks share no parameters, so the
+    gradients, and the whole run, are bitwise those of one thread (tested), and a run alone on
+    2 cores trains 1.3-1.5x faster; two runs side by side lose nothing to it (they time-share;
+    docs/benchmarks.md). Each thread runs its tensor operations itself: torch's own pool stays
+    at one thread."""
 
     @property
     def batch_size(self) -> int:
@@ -285,6 +292,7 @@ def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
         ),
         (cfg.eval_episodes >= 1, "eval_episodes", "must be at least 1"),
         (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
+        (cfg.update_threads in (1, 2), "update_threads", "must be 1 or 2"),
     ]
     raise_first_failed(checks, source)
     return cfg

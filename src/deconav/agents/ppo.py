@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -211,6 +212,14 @@ def train(
             out / "checkpoint.pt",
         )
 
+    # update_threads = 2: one worker thread for the critic's half of each minibatch step.
+    pool = (
+        ThreadPoolExecutor(
+            1, "deconav-critic", initializer=torch.set_flush_denormal, initargs=(True,)
+        )
+        if cfg.update_threads == 2
+        else None
+    )
     calls = 0
     # Adam's second moments decay into denormals, which are 10x slower; restored afterwards
     # because the flag is process-wide.
@@ -309,7 +318,18 @@ def train(
                     perm = torch.randperm(T * N, generator=gen)
                     for lo in range(0, T * N, cfg.minibatch_size):
                         mb = perm[lo : lo + cfg.minibatch_size]
-                        head, h, aux = agent.policy(b_obs[mb])
+                        mb_obs = b_obs[mb]
+                        optimizer.zero_grad(set_to_none=True)
+
+                        # The critic's half runs beside the actor's (update_threads = 2): the
+                        # two networks share no parameters, so every gradient is bitwise the
+                        # one of a single thread; only the clipping and Adam below need both.
+                        critic_args = (
+                            agent, mb_obs, b_ret[mb], b_val[mb],
+                            b_ca_ret[mb] if b_ca_ret is not None else None, b_ca_val[mb], cfg,
+                        )  # fmt: skip
+                        critic = pool.submit(_critic_backward, *critic_args) if pool else None
+                        head, h, aux = agent.policy(mb_obs)
                         logp, entropy = agent.log_prob_entropy(head, b_act[mb])
                         logratio = logp - b_logp[mb]
                         ratio = logratio.exp()
@@ -317,6 +337,8 @@ def train(
                             approx_kl = ((ratio - 1) - logratio).mean()  # Schulman's k3
                             clip_frac = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
                         if cfg.target_kl is not None and approx_kl > 1.5 * cfg.target_kl:
+                            if critic is not None:
+                                critic.result()  # its gradients are discarded with this step
                             stop = True
                             break
                         mb_adv = b_adv[mb]
@@ -326,26 +348,21 @@ def train(
                             -mb_adv * ratio,
                             -mb_adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
                         ).mean()
-                        v, v_ca = agent.values(b_obs[mb])
-                        v_loss = _value_loss(v, b_ret[mb], b_val[mb], cfg)
-                        ca_loss = (
-                            _value_loss(v_ca, b_ca_ret[mb], b_ca_val[mb], cfg)
-                            if b_ca_ret is not None
-                            else torch.zeros(())
-                        )
                         aux_loss = torch.zeros(())
                         if cfg.aux:
                             mean, logvar = agent.aux_for_actions(h, aux, b_act[mb])
                             aux_loss = gaussian_nll(mean, logvar, b_rew[mb], cfg.aux_beta)
                         ent = entropy.mean()
-                        loss = (
-                            pg_loss
-                            - cfg.ent_coef * ent
-                            + cfg.vf_coef * (v_loss + ca_loss)
-                            + cfg.aux_coef * aux_loss
+                        (pg_loss - cfg.ent_coef * ent + cfg.aux_coef * aux_loss).backward()
+                        v_loss, ca_loss = (
+                            critic.result() if critic else _critic_backward(*critic_args)
                         )
-                        optimizer.zero_grad(set_to_none=True)
-                        loss.backward()
+                        loss = (
+                            pg_loss.detach()
+                            - cfg.ent_coef * ent.detach()
+                            + cfg.vf_coef * (v_loss + ca_loss)
+                            + cfg.aux_coef * aux_loss.detach()
+                        )
                         if global_step <= cfg.actor_frozen_steps:
                             for p in actor_params:
                                 p.grad = None
@@ -419,6 +436,8 @@ def train(
             if global_step < cfg.total_steps:  # interrupted or max_iterations reached
                 save_checkpoint()
     finally:
+        if pool is not None:
+            pool.shutdown()
         torch.set_flush_denormal(False)
         set_sim_threads(sim_threads_before)
         bar.close()
@@ -432,6 +451,24 @@ def train(
         final_eval,
         wall_offset + time.perf_counter() - start_time,
     )
+
+
+def _critic_backward(
+    agent: ActorCritic,
+    obs: torch.Tensor,
+    ret: torch.Tensor,
+    old_v: torch.Tensor,
+    ca_ret: torch.Tensor | None,
+    old_ca_v: torch.Tensor,
+    cfg: PPOConfig,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The critic's half of a minibatch step: the value loss (and CACritic's, with credit
+    assignment), times ``vf_coef``, backpropagated into the critic. Returns both losses."""
+    v, v_ca = agent.values(obs)
+    v_loss = _value_loss(v, ret, old_v, cfg)
+    ca_loss = _value_loss(v_ca, ca_ret, old_ca_v, cfg) if ca_ret is not None else torch.zeros(())
+    (cfg.vf_coef * (v_loss + ca_loss)).backward()
+    return v_loss.detach(), ca_loss.detach()
 
 
 def _value_loss(v: torch.Tensor, ret: torch.Tensor, old: torch.Tensor, cfg: PPOConfig):

@@ -3,10 +3,12 @@
 Both learners get the same batched simulator (SB3 through :class:`SB3VecEnv`), the same scenario
 and reward, the same networks (separate 128-128 tanh actor and critic), the same ``num_envs``,
 ``n_steps``, epochs, minibatch size, learning rate schedule, clipping, coefficients and reward
-scale, and one torch thread each. Two measurements:
+scale, and one torch thread each (SB3 is slower with two here: 8,584 against 9,237 steps/s at
+the throughput configuration, 2026-12-17). Two measurements:
 
 - throughput: env-steps/s of a fixed amount of training (target-KL early stopping off, so both do
-  every epoch), median of ``repeats``;
+  every epoch), median of ``repeats``; ours as configured (``update_threads = 2``: the critic's
+  half of each minibatch step on the second core, bitwise the same training) and on one core;
 - sample efficiency: greedy success on the same 100 held-out seeded episodes every
   ``eval_every`` steps, over several seeds (learning curves).
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -185,7 +188,7 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     seeds = [0] if quick else [0, 1, 2]
     eval_every = 40_960
     res: dict[str, Any] = {
-        "machine": {"cpu": cpu_model(), "torch_threads": 1},
+        "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "torch_threads": 1},
         "date": time.strftime("%Y-%m-%d"),
         "scenario": scenario,
         "config": {
@@ -195,20 +198,24 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
         },
     }
     for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
-        ours, theirs, dummy = [], [], []
+        ours, ours1, theirs, dummy = [], [], [], []
         for _ in range(repeats):  # interleaved, so all see the same machine load
             ours.append(ours_rate(scenario, rate_steps, **changes))
+            ours1.append(ours_rate(scenario, rate_steps, update_threads=1, **changes))
             if peer:
                 theirs.append(sb3_rate(scenario, rate_steps, vec="batched", **changes))
                 dummy.append(sb3_rate(scenario, rate_steps, vec="dummy", **changes))
-        rates: dict[str, Any] = {"changes": changes, "ours": statistics.median(ours)}
+        rates: dict[str, Any] = {
+            "changes": changes,
+            "ours": statistics.median(ours),
+            "ours_one_core": statistics.median(ours1),
+        }
         if peer:
             rates["sb3_dummy_vec_env"] = statistics.median(dummy)
             rates["sb3_on_our_batched_env"] = statistics.median(theirs)
-            rates["ratio_vs_sb3_dummy_vec_env"] = rates["ours"] / rates["sb3_dummy_vec_env"]
-            rates["ratio_vs_sb3_on_our_batched_env"] = (
-                rates["ours"] / rates["sb3_on_our_batched_env"]
-            )
+            for peer_key in ("sb3_dummy_vec_env", "sb3_on_our_batched_env"):
+                rates[f"ratio_vs_{peer_key}"] = rates["ours"] / rates[peer_key]
+                rates[f"ratio_one_core_vs_{peer_key}"] = rates["ours_one_core"] / rates[peer_key]
         res.setdefault("rates", {})[key] = rates
     res["curves"] = {"ours": {}, "sb3": {}}
     for s in seeds:
@@ -224,14 +231,20 @@ def format_table(res: dict[str, Any]) -> str:
         f"scenario {res['scenario']}, ppo-s, defaults {res['config']}",
     ]
     for key, r in res["rates"].items():
-        lines.append(f"{key} config {r['changes'] or ''}: ours {r['ours']:,.0f} env-steps/s")
+        lines.append(
+            f"{key} config {r['changes'] or ''}: ours {r['ours']:,.0f} env-steps/s "
+            f"({r['ours_one_core']:,.0f} with update_threads 1, on one core)"
+        )
         if "sb3_dummy_vec_env" in r:
-            lines += [
-                f"  SB3 PPO on a DummyVecEnv of Gymnasium envs (the usual SB3 setup): "
-                f"{r['sb3_dummy_vec_env']:,.0f}; ours is {r['ratio_vs_sb3_dummy_vec_env']:.1f}x",
-                f"  SB3 PPO on our batched env: {r['sb3_on_our_batched_env']:,.0f}; ours is "
-                f"{r['ratio_vs_sb3_on_our_batched_env']:.1f}x (same update arithmetic)",
-            ]
+            for peer_key, what in (
+                ("sb3_dummy_vec_env", "on a DummyVecEnv of Gymnasium envs (the usual SB3 setup)"),
+                ("sb3_on_our_batched_env", "on our batched env (same update arithmetic)"),
+            ):
+                lines.append(
+                    f"  SB3 PPO {what}: {r[peer_key]:,.0f}; ours is "
+                    f"{r[f'ratio_vs_{peer_key}']:.2f}x "
+                    f"({r[f'ratio_one_core_vs_{peer_key}']:.2f}x on one core)"
+                )
     lines.append("greedy success on 100 held-out episodes (step: per seed):")
     for who, curves in res["curves"].items():
         for seed, curve in curves.items():
