@@ -137,10 +137,12 @@ def _greedy_success(act, scenario: str, cfg: PPOConfig, seeds) -> float:
     return ev.rate(SUCCESS)
 
 
-def ours_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tuple[int, float]]:
+def ours_curve(
+    scenario: str, steps: int, seed: int, eval_every: int, **changes: Any
+) -> list[tuple[int, float]]:
     import csv
 
-    cfg = _config(steps, seed, eval_every=eval_every, checkpoint_every=10**12)
+    cfg = _config(steps, seed, eval_every=eval_every, checkpoint_every=10**12, **changes)
     with tempfile.TemporaryDirectory() as out:
         train(scenario, cfg, out, progress=False)
         with open(f"{out}/metrics.csv") as f:
@@ -151,11 +153,13 @@ def ours_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tu
             ]
 
 
-def sb3_curve(scenario: str, steps: int, seed: int, eval_every: int) -> list[tuple[int, float]]:
+def sb3_curve(
+    scenario: str, steps: int, seed: int, eval_every: int, **changes: Any
+) -> list[tuple[int, float]]:
     from stable_baselines3.common.callbacks import BaseCallback
 
     configure_small_networks()
-    cfg = _config(steps, seed)
+    cfg = _config(steps, seed, **changes)
     model = _sb3_model(scenario, cfg)
     seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
     curve: list[tuple[int, float]] = []
@@ -217,11 +221,14 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
                 rates[f"ratio_vs_{peer_key}"] = rates["ours"] / rates[peer_key]
                 rates[f"ratio_one_core_vs_{peer_key}"] = rates["ours_one_core"] / rates[peer_key]
         res.setdefault("rates", {})[key] = rates
-    res["curves"] = {"ours": {}, "sb3": {}}
-    for s in seeds:
-        res["curves"]["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every)
-        if peer:
-            res["curves"]["sb3"][s] = sb3_curve(scenario, curve_steps, s, eval_every)
+    # Learning curves at both configurations: the throughput one must learn as well per sample.
+    for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
+        curves: dict[str, Any] = {"ours": {}, "sb3": {}}
+        for s in seeds:
+            curves["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every, **changes)
+            if peer:
+                curves["sb3"][s] = sb3_curve(scenario, curve_steps, s, eval_every, **changes)
+        res.setdefault("curves", {})[key] = curves
     return res
 
 
@@ -245,11 +252,12 @@ def format_table(res: dict[str, Any]) -> str:
                     f"{r[f'ratio_vs_{peer_key}']:.2f}x "
                     f"({r[f'ratio_one_core_vs_{peer_key}']:.2f}x on one core)"
                 )
-    lines.append("greedy success on 100 held-out episodes (step: per seed):")
-    for who, curves in res["curves"].items():
-        for seed, curve in curves.items():
-            pts = "  ".join(f"{s // 1000}k:{p:.0%}" for s, p in curve)
-            lines.append(f"  {who:>4} seed {seed}: {pts}")
+    for key, by_who in res["curves"].items():
+        lines.append(f"{key} config, greedy success on 100 held-out episodes (step: per seed):")
+        for who, curves in by_who.items():
+            for seed, curve in curves.items():
+                pts = "  ".join(f"{s // 1000}k:{p:.0%}" for s, p in curve)
+                lines.append(f"  {who:>4} seed {seed}: {pts}")
     return "\n".join(lines)
 
 
