@@ -303,29 +303,72 @@ def test_boundary_edges_of_hand_made_grids():
     assert len(edges) == 4 and np.all(edges[:, 2] - edges[:, 1] == 1.0)
 
 
-def test_every_edge_in_range_of_a_point_is_in_its_tile_list():
-    """Tiles may list extra edges, never miss one a beam from inside the tile could reach."""
+@pytest.mark.parametrize("name", ["env2-static", "floor20-static"])
+def test_every_edge_a_cast_would_test_is_in_its_tile_list(name):
+    """Tiles may list extra edges, never miss one that a beam from a point of the tile could
+    hit: in range, and seen from its free side (the cast skips an edge from its occupied side).
+    Points include tile boundaries, where rounding picks either tile, and points beyond the
+    tiled extent, which the cast serves from the outer tiles."""
     from deconav.envs.scenario import load_scenario
     from deconav.sim.batch import _lidar_maps
 
-    world = load_scenario("floor20-static").world
+    world = load_scenario(name).world
     framed = world.grid.framed()
     _, ix = _lidar_maps(framed, 3.5, "edges")
-    x0, y0, inv_tile, cols, _ = ix.geometry
+    x0, y0, inv_tile, cols, rows = ix.geometry
+    cols, rows, tile = int(cols), int(rows), 1.0 / inv_tile
     rng = np.random.default_rng(2)
     ext = framed.extent
-    px = rng.uniform(ext[0], ext[1], 500)
-    py = rng.uniform(ext[2], ext[3], 500)
+    px = rng.uniform(ext[0] - 0.3, ext[1] + 0.3, 1500)
+    py = rng.uniform(ext[2] - 0.3, ext[3] + 0.3, 1500)
+    px[:500] = x0 + rng.integers(0, cols + 1, 500) * tile  # on vertical tile boundaries
+    py[500:1000] = y0 + rng.integers(0, rows + 1, 500) * tile  # on horizontal ones
     e, vertical = ix.edges, ix.axis == 0
     ex0 = np.where(vertical, e[:, 0], e[:, 1])
     ex1 = np.where(vertical, e[:, 0], e[:, 2])
     ey0 = np.where(vertical, e[:, 1], e[:, 0])
     ey1 = np.where(vertical, e[:, 2], e[:, 0])
+    dropped = 0
     for x, y in zip(px, py, strict=True):
         d = np.hypot(np.clip(x, ex0, ex1) - x, np.clip(y, ey0, ey1) - y)
-        k = int((y - y0) * inv_tile) * int(cols) + int((x - x0) * inv_tile)
+        gap = e[:, 0] - np.where(vertical, x, y)
+        faces = gap * e[:, 3] >= 0.0  # the cast's own test, negated
+        # The cast's tile lookup, clamped to the tile grid.
+        c = min(max(int((x - x0) * inv_tile), 0), cols - 1)
+        r = min(max(int((y - y0) * inv_tile), 0), rows - 1)
+        k = r * cols + c
         listed = set(ix.index[ix.start[k] : ix.start[k + 1]].tolist())
-        assert set(np.flatnonzero(d <= 3.5).tolist()) <= listed
+        assert set(np.flatnonzero((d <= 3.5) & faces).tolist()) <= listed
+        dropped += len(set(np.flatnonzero((d <= 3.5) & ~faces).tolist()) - listed)
+    assert dropped > 0  # tiles do leave out edges that face away: the cull is in effect
+
+
+@pytest.mark.parametrize("name", ["env2-dynamic", "floor20-static"])
+def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
+    """Tiling (range and facing culls) only skips edges the cast would skip: the ranges of a
+    random walk equal, bit for bit, those from a single tile that lists every edge."""
+    from deconav.envs.scenario import load_scenario
+    from deconav.sim.edges import tile_index
+
+    world = load_scenario(name).world
+    tiled, single = BatchSim(world, 64, seed=3), BatchSim(world, 64, seed=3)
+    e = tiled.edge_index
+    x0, y0 = e.geometry[0], e.geometry[1]
+    one = tile_index(e.edges, e.axis, (x0, y0, x0 + 1.0, y0 + 1.0), 1e9, tile=1e9)
+    assert one.start[-1] == len(e.edges)  # one tile, every edge
+    single._edge_args = (one.edges, one.axis, one.start, one.index, one.geometry)
+    rng = np.random.default_rng(0)
+    for sim in (tiled, single):
+        sim.reset()
+    for _ in range(150):
+        cmd = np.c_[rng.uniform(0, 0.22, 64), rng.uniform(-1.5, 1.5, 64)]
+        for sim in (tiled, single):
+            sim.step(cmd)
+        np.testing.assert_array_equal(tiled.ranges, single.ranges)
+        done = tiled.collided | tiled.reached | tiled.truncated
+        if done.any():
+            for sim in (tiled, single):
+                sim.reset(done)
 
 
 @pytest.mark.parametrize("name", ["env2-static", "floor20-static"])

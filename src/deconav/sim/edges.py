@@ -111,7 +111,8 @@ def tile_index(
     tile: float = 0.5,
 ) -> EdgeIndex:
     """Per tile of size ``tile`` over ``extent = (x0, y0, x1, y1)``, the edges within
-    ``range_max`` of some point of the tile (the exact distance between two boxes)."""
+    ``range_max`` of some point of the tile (the exact distance between two boxes) and facing
+    some point of it."""
     x0, y0, x1, y1 = extent
     cols = max(1, int(np.ceil((x1 - x0) / tile)))
     rows = max(1, int(np.ceil((y1 - y0) / tile)))
@@ -125,9 +126,23 @@ def tile_index(
     ty0 = y0 + np.arange(rows) * tile
     gap_x = np.maximum(0.0, np.maximum(ex0[None, :] - (tx0[:, None] + tile), tx0[:, None] - ex1))
     gap_y = np.maximum(0.0, np.maximum(ey0[None, :] - (ty0[:, None] + tile), ty0[:, None] - ey1))
+    # An edge is seen only from its free side (the cast skips it from the other): drop it from
+    # tiles that lie wholly on its occupied side. The outer tiles also serve positions beyond
+    # the extent (the cast clamps to them), and a micrometre of slack covers the rounding of a
+    # position on a tile boundary, so no tile loses an edge the cast would test.
+    slack = 1e-6
+    lo_x = np.where(np.arange(cols) == 0, -np.inf, tx0 - slack)
+    hi_x = np.where(np.arange(cols) == cols - 1, np.inf, tx0 + tile + slack)
+    lo_y = np.where(np.arange(rows) == 0, -np.inf, ty0 - slack)
+    hi_y = np.where(np.arange(rows) == rows - 1, np.inf, ty0 + tile + slack)
+    pos, side = edges[:, 0], edges[:, 3]
+    # Seen from x <= pos (side +1) or x >= pos (side -1), and the same in y for axis 1.
+    faces_x = np.where(side[None, :] > 0, lo_x[:, None] <= pos, hi_x[:, None] >= pos)  # (cols, E)
+    faces_y = np.where(side[None, :] > 0, lo_y[:, None] <= pos, hi_y[:, None] >= pos)  # (rows, E)
     lists, counts = [], np.zeros(rows * cols, dtype=np.int64)
     for r in range(rows):
         near = np.hypot(gap_x, gap_y[r][None, :]) <= range_max  # (cols, E)
+        near &= np.where(vertical[None, :], faces_x, faces_y[r][None, :])
         for c in range(cols):
             found = np.flatnonzero(near[c])
             lists.append(found)
