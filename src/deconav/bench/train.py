@@ -3,8 +3,8 @@
 Both learners get the same batched simulator (SB3 through :class:`SB3VecEnv`), the same scenario
 and reward, the same networks (separate 128-128 tanh actor and critic), the same ``num_envs``,
 ``n_steps``, epochs, minibatch size, learning rate schedule, clipping, coefficients and reward
-scale, and one torch thread each (SB3 is slower with two here: 8,584 against 9,237 steps/s at
-the throughput configuration, 2026-12-17). Two measurements:
+scale, and one torch thread each; SB3 on its DummyVecEnv is also run with two torch threads (its
+default on 2 cores) and the faster of the two is the one compared. Two measurements:
 
 - throughput: env-steps/s of a fixed amount of training (target-KL early stopping off, so both do
   every epoch), median of ``repeats``; ours as configured (``update_threads = 2``: the critic's
@@ -24,6 +24,7 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
 
 from deconav.agents.config import PPOConfig, train_config
 from deconav.agents.cpu import configure_small_networks
@@ -122,14 +123,24 @@ def _scaled_reward(venv, scale: float):
 
 
 def sb3_rate(
-    scenario: str, steps: int, seed: int = 0, vec: str = "batched", **changes: Any
+    scenario: str,
+    steps: int,
+    seed: int = 0,
+    vec: str = "batched",
+    torch_threads: int = 1,
+    **changes: Any,
 ) -> float:
+    """Steps/s of SB3's ``learn``, with ``torch_threads`` torch threads (restored to one)."""
     configure_small_networks()
     cfg = _config(steps, seed, target_kl=None, **changes)
     model = _sb3_model(scenario, cfg, vec)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=steps)
-    return model.num_timesteps / (time.perf_counter() - t0)
+    torch.set_num_threads(torch_threads)
+    try:
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=steps)
+        return model.num_timesteps / (time.perf_counter() - t0)
+    finally:
+        torch.set_num_threads(1)
 
 
 def _greedy_success(act, scenario: str, cfg: PPOConfig, seeds) -> float:
@@ -202,20 +213,27 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
         },
     }
     for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
-        ours, ours1, theirs, dummy = [], [], [], []
+        ours, ours1, theirs, dummy, dummy2 = [], [], [], [], []
         for _ in range(repeats):  # interleaved, so all see the same machine load
             ours.append(ours_rate(scenario, rate_steps, **changes))
             ours1.append(ours_rate(scenario, rate_steps, update_threads=1, **changes))
             if peer:
                 theirs.append(sb3_rate(scenario, rate_steps, vec="batched", **changes))
                 dummy.append(sb3_rate(scenario, rate_steps, vec="dummy", **changes))
+                # SB3 with torch's second thread (as it runs by default on 2 cores).
+                dummy2.append(
+                    sb3_rate(scenario, rate_steps, vec="dummy", torch_threads=2, **changes)
+                )
         rates: dict[str, Any] = {
             "changes": changes,
             "ours": statistics.median(ours),
             "ours_one_core": statistics.median(ours1),
         }
         if peer:
-            rates["sb3_dummy_vec_env"] = statistics.median(dummy)
+            # The peer at its better thread count.
+            rates["sb3_dummy_vec_env_1_thread"] = statistics.median(dummy)
+            rates["sb3_dummy_vec_env_2_threads"] = statistics.median(dummy2)
+            rates["sb3_dummy_vec_env"] = max(statistics.median(dummy), statistics.median(dummy2))
             rates["sb3_on_our_batched_env"] = statistics.median(theirs)
             for peer_key in ("sb3_dummy_vec_env", "sb3_on_our_batched_env"):
                 rates[f"ratio_vs_{peer_key}"] = rates["ours"] / rates[peer_key]
@@ -245,6 +263,7 @@ def format_table(res: dict[str, Any]) -> str:
         if "sb3_dummy_vec_env" in r:
             for peer_key, what in (
                 ("sb3_dummy_vec_env", "on a DummyVecEnv of Gymnasium envs (the usual SB3 setup)"),
+                # (the faster of 1 and 2 torch threads)
                 ("sb3_on_our_batched_env", "on our batched env (same update arithmetic)"),
             ):
                 lines.append(
