@@ -4,7 +4,8 @@ Read :func:`train` top to bottom: set up the batched env and the networks, then 
 (1) collect ``n_steps`` from every environment into preallocated tensors, (2) compute advantages
 (GAE; with credit assignment also on the redistributed rewards, mixed by eq. 17), (3) run
 ``update_epochs`` passes of minibatch updates of the clipped surrogate + value + entropy (+ the
-auxiliary NLL of eq. 19), (4) log, evaluate and checkpoint. The variants are switches in
+auxiliary NLL of eq. 19), the critic's half of each in a second thread (``update_threads``),
+(4) log, evaluate and checkpoint. The variants are switches in
 :class:`~deconav.agents.config.PPOConfig`:
 
 ============  ======================  ===================  ====================
