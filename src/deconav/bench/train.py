@@ -203,7 +203,7 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     seeds = [0] if quick else [0, 1, 2]
     eval_every = 40_960
     res: dict[str, Any] = {
-        "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "torch_threads": 1},
+        "machine": {"cpu": cpu_model(), "cores": os.cpu_count()},
         "date": time.strftime("%Y-%m-%d"),
         "scenario": scenario,
         "config": {
@@ -252,7 +252,7 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
 
 def format_table(res: dict[str, Any]) -> str:
     lines = [
-        f"deconav bench train  ({res['date']}, {res['machine']['cpu']}, 1 torch thread)",
+        f"deconav bench train  ({res['date']}, {res['machine']['cpu']})",
         f"scenario {res['scenario']}, ppo-s, defaults {res['config']}",
     ]
     for key, r in res["rates"].items():
@@ -261,9 +261,12 @@ def format_table(res: dict[str, Any]) -> str:
             f"({r['ours_one_core']:,.0f} with update_threads 1, on one core)"
         )
         if "sb3_dummy_vec_env" in r:
+            threads = (
+                f"faster of {r['sb3_dummy_vec_env_1_thread']:,.0f} / "
+                f"{r['sb3_dummy_vec_env_2_threads']:,.0f} with 1 / 2 torch threads"
+            )
             for peer_key, what in (
-                ("sb3_dummy_vec_env", "on a DummyVecEnv of Gymnasium envs (the usual SB3 setup)"),
-                # (the faster of 1 and 2 torch threads)
+                ("sb3_dummy_vec_env", f"on a DummyVecEnv of Gymnasium envs ({threads})"),
                 ("sb3_on_our_batched_env", "on our batched env (same update arithmetic)"),
             ):
                 lines.append(
