@@ -2,7 +2,7 @@
 # Set up (if needed) and run the main job on the default scenario (env1-static):
 #  1. the shipped pretrained PPO-S model, evaluated on 1000 held-out seeded episodes, with a GIF
 #     of one episode (seconds: a trained robot within a minute of a fresh setup);
-#  2. PPO-S trained from scratch (about a minute and a half on 2 cores), evaluated on the same
+#  2. PPO-S trained from scratch (600,000 steps, under a minute on 2 cores), evaluated on the same
 #     1000 episodes, written to out/report.md with its learning curve, and its GIF.
 set -euo pipefail
 cd "$(dirname "$0")/.."
