@@ -70,7 +70,10 @@ def step_time(
         ratio = (logp - old_logp).exp()
         pg = torch.max(-adv * ratio, -adv * ratio.clamp(0.8, 1.2)).mean()
         (pg - 0.01 * entropy.mean()).backward()
-        beside.result() if beside is not None else critic()
+        if beside is not None:
+            beside.result()
+        else:
+            critic()
         nn.utils.clip_grad_norm_(agent.parameters(), 0.5)
         opt.step()
 

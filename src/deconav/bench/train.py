@@ -44,6 +44,8 @@ def _config(steps: int, seed: int, **changes: Any) -> PPOConfig:
 
 #: A configuration for throughput: many environments, short rollouts, few epochs.
 THROUGHPUT = {"num_envs": 256, "n_steps": 32, "update_epochs": 4, "num_minibatches": 4}
+#: The configurations measured, as changes to PPO-S's defaults.
+CONFIGURATIONS = {"default": {}, "throughput": THROUGHPUT}
 
 
 def ours_rate(scenario: str, steps: int, seed: int = 0, **changes: Any) -> float:
@@ -212,7 +214,7 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
             if k in ("num_envs", "n_steps", "update_epochs", "num_minibatches", "hidden_sizes")
         },
     }
-    for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
+    for key, changes in CONFIGURATIONS.items():
         ours, ours1, theirs, dummy, dummy2 = [], [], [], [], []
         for _ in range(repeats):  # interleaved, so all see the same machine load
             ours.append(ours_rate(scenario, rate_steps, **changes))
@@ -231,16 +233,17 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
         }
         if peer:
             # The peer at its better thread count.
-            rates["sb3_dummy_vec_env_1_thread"] = statistics.median(dummy)
-            rates["sb3_dummy_vec_env_2_threads"] = statistics.median(dummy2)
-            rates["sb3_dummy_vec_env"] = max(statistics.median(dummy), statistics.median(dummy2))
+            one, two = statistics.median(dummy), statistics.median(dummy2)
+            rates["sb3_dummy_vec_env_1_thread"] = one
+            rates["sb3_dummy_vec_env_2_threads"] = two
+            rates["sb3_dummy_vec_env"] = max(one, two)
             rates["sb3_on_our_batched_env"] = statistics.median(theirs)
             for peer_key in ("sb3_dummy_vec_env", "sb3_on_our_batched_env"):
                 rates[f"ratio_vs_{peer_key}"] = rates["ours"] / rates[peer_key]
                 rates[f"ratio_one_core_vs_{peer_key}"] = rates["ours_one_core"] / rates[peer_key]
         res.setdefault("rates", {})[key] = rates
     # Learning curves at both configurations: the throughput one must learn as well per sample.
-    for key, changes in (("default", {}), ("throughput", THROUGHPUT)):
+    for key, changes in CONFIGURATIONS.items():
         curves: dict[str, Any] = {"ours": {}, "sb3": {}}
         for s in seeds:
             curves["ours"][s] = ours_curve(scenario, curve_steps, s, eval_every, **changes)

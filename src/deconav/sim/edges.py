@@ -103,6 +103,23 @@ class EdgeIndex:
         )
 
 
+def _facing(starts: np.ndarray, tile: float, edges: np.ndarray) -> np.ndarray:
+    """``(len(starts), E)``: whether some position of each tile row or column (from ``starts``,
+    ``tile`` wide, across the lines ``pos`` of the edges) lies on an edge's free side: at or
+    below ``pos`` for ``side`` +1, at or above it for -1.
+
+    The outer tiles also serve positions beyond the extent (the cast clamps to them), and a
+    micrometre of slack covers the rounding of a position on a tile boundary, so no tile loses
+    an edge the cast would test.
+    """
+    slack = 1e-6
+    outer = np.arange(len(starts))
+    lo = np.where(outer == 0, -np.inf, starts - slack)
+    hi = np.where(outer == len(starts) - 1, np.inf, starts + tile + slack)
+    pos, side = edges[:, 0], edges[:, 3]
+    return np.where(side[None, :] > 0, lo[:, None] <= pos, hi[:, None] >= pos)
+
+
 def tile_index(
     edges: np.ndarray,
     axis: np.ndarray,
@@ -127,18 +144,9 @@ def tile_index(
     gap_x = np.maximum(0.0, np.maximum(ex0[None, :] - (tx0[:, None] + tile), tx0[:, None] - ex1))
     gap_y = np.maximum(0.0, np.maximum(ey0[None, :] - (ty0[:, None] + tile), ty0[:, None] - ey1))
     # An edge is seen only from its free side (the cast skips it from the other): drop it from
-    # tiles that lie wholly on its occupied side. The outer tiles also serve positions beyond
-    # the extent (the cast clamps to them), and a micrometre of slack covers the rounding of a
-    # position on a tile boundary, so no tile loses an edge the cast would test.
-    slack = 1e-6
-    lo_x = np.where(np.arange(cols) == 0, -np.inf, tx0 - slack)
-    hi_x = np.where(np.arange(cols) == cols - 1, np.inf, tx0 + tile + slack)
-    lo_y = np.where(np.arange(rows) == 0, -np.inf, ty0 - slack)
-    hi_y = np.where(np.arange(rows) == rows - 1, np.inf, ty0 + tile + slack)
-    pos, side = edges[:, 0], edges[:, 3]
-    # Seen from x <= pos (side +1) or x >= pos (side -1), and the same in y for axis 1.
-    faces_x = np.where(side[None, :] > 0, lo_x[:, None] <= pos, hi_x[:, None] >= pos)  # (cols, E)
-    faces_y = np.where(side[None, :] > 0, lo_y[:, None] <= pos, hi_y[:, None] >= pos)  # (rows, E)
+    # tiles that lie wholly on its occupied side.
+    faces_x = _facing(tx0, tile, edges)  # (cols, E), for the vertical edges
+    faces_y = _facing(ty0, tile, edges)  # (rows, E), for the horizontal ones
     lists, counts = [], np.zeros(rows * cols, dtype=np.int64)
     for r in range(rows):
         near = np.hypot(gap_x, gap_y[r][None, :]) <= range_max  # (cols, E)
