@@ -38,6 +38,7 @@ from deconav.agents.advantages import gae, gaussian_nll, mix_advantages, redistr
 from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic
+from deconav.agents.policy_loss import categorical_clipped_surrogate, clipped_surrogate
 from deconav.agents.run_log import (
     Progress,
     RunLog,
@@ -319,7 +320,7 @@ def train(
                     perm = torch.randperm(T * N, generator=gen)
                     for lo in range(0, T * N, cfg.minibatch_size):
                         mb = perm[lo : lo + cfg.minibatch_size]
-                        mb_obs = b_obs[mb]
+                        mb_obs = b_obs.index_select(0, mb)  # 3x faster than b_obs[mb] here
                         optimizer.zero_grad(set_to_none=True)
 
                         # The critic's half runs beside the actor's (update_threads = 2): the
@@ -331,29 +332,29 @@ def train(
                         )  # fmt: skip
                         critic = pool.submit(_critic_backward, *critic_args) if pool else None
                         head, h, aux = agent.policy(mb_obs)
-                        logp, entropy = agent.log_prob_entropy(head, b_act[mb])
-                        logratio = logp - b_logp[mb]
-                        ratio = logratio.exp()
-                        with torch.no_grad():
-                            approx_kl = ((ratio - 1) - logratio).mean()  # Schulman's k3
-                            clip_frac = ((ratio - 1).abs() > cfg.clip_coef).float().mean()
+                        mb_act, mb_adv = b_act.index_select(0, mb), b_adv.index_select(0, mb)
+                        if cfg.norm_adv:
+                            mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+                        # The clipped surrogate, the mean entropy, and two statistics: the k3
+                        # estimate of KL(old || new) and the fraction of ratios clipped.
+                        if agent.discrete:  # one compiled pass, forward and backward
+                            pg_loss, ent, approx_kl, clip_frac = categorical_clipped_surrogate(
+                                head, mb_act, b_logp.index_select(0, mb), mb_adv, cfg.clip_coef
+                            )
+                        else:
+                            logp, entropy = agent.log_prob_entropy(head, mb_act)
+                            pg_loss, ent, approx_kl, clip_frac = clipped_surrogate(
+                                logp, entropy, b_logp.index_select(0, mb), mb_adv, cfg.clip_coef
+                            )
                         if cfg.target_kl is not None and approx_kl > 1.5 * cfg.target_kl:
                             if critic is not None:
                                 critic.result()  # its gradients are discarded with this step
                             stop = True
                             break
-                        mb_adv = b_adv[mb]
-                        if cfg.norm_adv:
-                            mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
-                        pg_loss = torch.max(
-                            -mb_adv * ratio,
-                            -mb_adv * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
-                        ).mean()
                         aux_loss = torch.zeros(())
                         if cfg.aux:
-                            mean, logvar = agent.aux_for_actions(h, aux, b_act[mb])
+                            mean, logvar = agent.aux_for_actions(h, aux, mb_act)
                             aux_loss = gaussian_nll(mean, logvar, b_rew[mb], cfg.aux_beta)
-                        ent = entropy.mean()
                         (pg_loss - cfg.ent_coef * ent + cfg.aux_coef * aux_loss).backward()
                         v_loss, ca_loss = (
                             critic.result() if critic else _critic_backward(*critic_args)
