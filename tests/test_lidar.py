@@ -344,6 +344,22 @@ def test_every_edge_a_cast_would_test_is_in_its_tile_list(name):
 
 
 @pytest.mark.parametrize("name", ["env2-dynamic", "floor20-static"])
+def test_tile_table_holds_each_tiles_edges_vertical_first(name):
+    """The cast reads a tile's edges from ``tile_edges`` and takes those before ``split`` for
+    vertical lines: the table must be the tile lists' edges, with the axes so ordered."""
+    from deconav.envs.scenario import load_scenario
+
+    e = BatchSim(load_scenario(name).world, 1).edge_index
+    np.testing.assert_array_equal(e.tile_edges, e.edges[e.index].T)
+    axis = e.axis[e.index]
+    for k in range(len(e.start) - 1):
+        lo, split, hi = e.start[k], e.split[k], e.start[k + 1]
+        assert lo <= split <= hi
+        assert (axis[lo:split] == 0).all() and (axis[split:hi] == 1).all()
+    assert (e.split > e.start[:-1]).any() and (e.split < e.start[1:]).any()  # both axes occur
+
+
+@pytest.mark.parametrize("name", ["env2-dynamic", "floor20-static"])
 def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
     """Tiling (range and facing culls) only skips edges the cast would skip: the ranges of a
     random walk equal, bit for bit, those from a single tile that lists every edge."""
@@ -356,7 +372,7 @@ def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
     x0, y0 = e.geometry[0], e.geometry[1]
     one = tile_index(e.edges, e.axis, (x0, y0, x0 + 1.0, y0 + 1.0), 1e9, tile=1e9)
     assert one.start[-1] == len(e.edges)  # one tile, every edge
-    single._edge_args = (one.edges, one.axis, one.start, one.index, one.geometry)
+    single._edge_args = one.kernel_args
     rng = np.random.default_rng(0)
     for sim in (tiled, single):
         sim.reset()

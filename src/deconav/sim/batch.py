@@ -110,8 +110,7 @@ class BatchSim:
         self.origin = framed.origin
         self.res = float(grid.resolution)
         self.march_field, self.edge_index = _lidar_maps(framed, lidar.range_max, lidar_method)
-        e = self.edge_index
-        self._edge_args = (e.edges, e.axis, e.start, e.index, e.geometry)
+        self._edge_args = self.edge_index.kernel_args
         self.beam_cos = np.cos(lidar.offsets)
         self.beam_sin = np.sin(lidar.offsets)
 
@@ -332,7 +331,7 @@ def _scan(origin, res, march, e: EdgeIndex, range_max, offsets, x, y, theta, dis
     work = np.zeros((xs.shape[0], 6, offsets.shape[0]))
     act = np.zeros((xs.shape[0], offsets.shape[0]), dtype=np.int64)
     kernels.scan_kernel(
-        xs, ys, ths, march, e.edges, e.axis, e.start, e.index, e.geometry,
+        xs, ys, ths, march, *e.kernel_args,
         origin[0], origin[1], res, 1.0 / res,
         np.ascontiguousarray(d[:, :2]), np.ascontiguousarray(d[:, 2]),
         np.cos(offsets), np.sin(offsets), range_max, work, act, out,

@@ -12,7 +12,10 @@ Each edge is a row ``(pos, lo, hi, side)`` with an axis: axis 0 is the vertical 
 edge is seen only by beams that travel toward ``side``.
 
 Edges are listed per square tile of the map (:func:`tile_index`): a tile keeps the edges within
-lidar range of any point in it, so a large floor plan costs what its neighbourhood costs.
+lidar range of any point in it, so a large floor plan costs what its neighbourhood costs. For the
+cast the lists are also copied out tile by tile (:attr:`EdgeIndex.tile_edges`), the vertical edges of
+a tile first: a beam loop then reads each tile's edges from contiguous memory and never branches
+on the axis.
 """
 
 from __future__ import annotations
@@ -77,7 +80,9 @@ class EdgeIndex:
     """Edges of a map and, per tile, the ones a lidar of range ``range_max`` can reach.
 
     ``geometry`` is ``(x0, y0, 1 / tile, cols, rows)`` of the tile grid; the edges of tile
-    ``(r, c)`` are ``index[start[k]:start[k + 1]]`` with ``k = r * cols + c``.
+    ``(r, c)`` are ``index[start[k]:start[k + 1]]`` with ``k = r * cols + c``, the vertical ones
+    (axis 0) before ``split[k]``. ``tile_edges`` is ``edges[index].T``, ``(4, len(index))``: per tile
+    entry the edge's ``pos``, ``lo``, ``hi`` and ``side``, contiguous for the cast.
     """
 
     edges: np.ndarray
@@ -85,6 +90,13 @@ class EdgeIndex:
     start: np.ndarray
     index: np.ndarray
     geometry: np.ndarray
+    split: np.ndarray
+    tile_edges: np.ndarray
+
+    @property
+    def kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the compiled cast reads: ``(tile_edges, split, start, geometry)``."""
+        return self.tile_edges, self.split, self.start, self.geometry
 
     @property
     def mean_per_tile(self) -> float:
@@ -100,6 +112,8 @@ class EdgeIndex:
             np.zeros(2, np.int64),
             np.zeros(0, np.int64),
             np.array([0.0, 0.0, 1.0, 1.0, 1.0]),
+            np.zeros(1, np.int64),
+            np.zeros((4, 0)),
         )
 
 
@@ -148,15 +162,20 @@ def tile_index(
     faces_x = _facing(tx0, tile, edges)  # (cols, E), for the vertical edges
     faces_y = _facing(ty0, tile, edges)  # (rows, E), for the horizontal ones
     lists, counts = [], np.zeros(rows * cols, dtype=np.int64)
+    n_vertical = np.zeros(rows * cols, dtype=np.int64)
     for r in range(rows):
         near = np.hypot(gap_x, gap_y[r][None, :]) <= range_max  # (cols, E)
         near &= np.where(vertical[None, :], faces_x, faces_y[r][None, :])
         for c in range(cols):
             found = np.flatnonzero(near[c])
+            found = np.r_[found[vertical[found]], found[~vertical[found]]]
             lists.append(found)
             counts[r * cols + c] = len(found)
+            n_vertical[r * cols + c] = np.count_nonzero(vertical[found])
     start = np.zeros(rows * cols + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
     geometry = np.array([x0, y0, 1.0 / tile, cols, rows], dtype=np.float64)
-    return EdgeIndex(edges, axis.astype(np.int64), start, index, geometry)
+    split = start[:-1] + n_vertical
+    table = np.ascontiguousarray(np.asarray(edges, dtype=np.float64)[index].T.reshape(4, -1))
+    return EdgeIndex(edges, axis.astype(np.int64), start, index, geometry, split, table)

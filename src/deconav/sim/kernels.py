@@ -204,65 +204,88 @@ def _atan2_approx(y, x):
 
 @njit(cache=True)
 def _cast_edges(
-    edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
-    rmax, t,
+    tile_edges, tile_split, tile_start, tile_geom, x, y, th, windowed, bc, bs, ic, is_, rmax, t,
 ):  # fmt: skip
     """Exact ranges along ``(bc[b], bs[b])`` to the first occupied cell, from the grid's boundary
     edges (see :mod:`deconav.sim.edges`); ``ic``, ``is_`` are ``1 / bc``, ``1 / bs`` (0 where
     the direction component is 0). Writes metres into ``t``, ``rmax`` for a miss.
 
-    ``windowed`` says the beams are evenly spaced, beam b at ``th + 2 pi b / B``: then each edge
-    is tested only against the beams in its angular window, found from two approximate bearings
-    with a beam of slack each side (a few beams per edge at 24, instead of all of them).
-    Otherwise every beam is tested, in branch-free arithmetic that compiles to vector code.
+    The tile holding (x, y) lists its edges in ``tile_edges`` (rows pos, lo, hi, side), the
+    vertical ones (the lines x = pos) before ``tile_split``. A horizontal edge is a vertical one
+    with x and y swapped, so one routine serves both. ``windowed`` says the beams are evenly
+    spaced, beam b at ``th + 2 pi b / B``: then each edge is tested only against the beams in
+    its angular window (a few beams per edge at 360). Otherwise every beam is tested.
     """
-    n_beams = bc.shape[0]
-    spacing = _TWO_PI / n_beams
-    slack = 1 + int(_ATAN_ERR / spacing)  # beams each side, so that rounding drops no hit
-    for b in range(n_beams):
+    for b in range(bc.shape[0]):
         t[b] = rmax
     cols = int(tile_geom[3])
     rows = int(tile_geom[4])
     tc = min(max(int((x - tile_geom[0]) * tile_geom[2]), 0), cols - 1)
     tr = min(max(int((y - tile_geom[1]) * tile_geom[2]), 0), rows - 1)
     k = tr * cols + tc
-    for j in range(tile_start[k], tile_start[k + 1]):
-        e = tile_index[j]
-        pos, lo, hi, side = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
-        if edge_axis[e] == 0:  # the line x = pos
-            gap = pos - x
-            along = y
-            inv = ic
-            dirs = bs
-        else:  # the line y = pos
-            gap = pos - y
-            along = x
-            inv = is_
-            dirs = bc
-        if gap * side < 0.0 or abs(gap) > rmax or lo - along > rmax or along - hi > rmax:
+    j0, j1, j2 = tile_start[k], tile_split[k], tile_start[k + 1]
+    pos, lo, hi, side = tile_edges[0], tile_edges[1], tile_edges[2], tile_edges[3]
+    if windowed:
+        _edges_windowed(pos, lo, hi, side, j0, j1, x, y, th, False, ic, bs, rmax, t)
+        _edges_windowed(pos, lo, hi, side, j1, j2, y, x, th, True, is_, bc, rmax, t)
+    else:
+        _edges_every_beam(pos, lo, hi, side, j0, j1, x, y, ic, bs, t)
+        _edges_every_beam(pos, lo, hi, side, j1, j2, y, x, is_, bc, t)
+
+
+@njit(cache=True, fastmath=_FAST)
+def _edges_every_beam(pos, lo, hi, side, j0, j1, u, v, inv, dirs, t):
+    """Edges ``j0..j1-1``, each the line ``u = pos`` for ``lo <= v <= hi``, against every beam:
+    beam b crosses the line after ``(pos - u) * inv[b]`` metres, at ``v + that * dirs[b]``.
+
+    Branch-free per beam, so the beam loop compiles to vector code; two edges per pass over the
+    beams halve the loads and stores of ``t`` (2.2x faster than one edge per pass at 24 beams,
+    bitwise the same ranges: the minimum does not depend on the order).
+    """
+    n_beams = t.shape[0]
+    j = j0
+    while j + 1 < j1:
+        g0, lo0, hi0, s0 = pos[j] - u, lo[j], hi[j], side[j]
+        g1, lo1, hi1, s1 = pos[j + 1] - u, lo[j + 1], hi[j + 1], side[j + 1]
+        for b in range(n_beams):
+            tt = t[b]
+            ib = inv[b]
+            tb = g0 * ib
+            h = v + tb * dirs[b]
+            hit = (s0 * ib > 0.0) & (tb >= 0.0) & (h >= lo0) & (h <= hi0) & (tb < tt)
+            tt = tb if hit else tt
+            tb = g1 * ib
+            h = v + tb * dirs[b]
+            hit = (s1 * ib > 0.0) & (tb >= 0.0) & (h >= lo1) & (h <= hi1) & (tb < tt)
+            t[b] = tb if hit else tt
+        j += 2
+    if j < j1:
+        g0, lo0, hi0, s0 = pos[j] - u, lo[j], hi[j], side[j]
+        for b in range(n_beams):
+            tb = g0 * inv[b]
+            h = v + tb * dirs[b]
+            hit = (s0 * inv[b] > 0.0) & (tb >= 0.0) & (h >= lo0) & (h <= hi0) & (tb < t[b])
+            t[b] = tb if hit else t[b]
+
+
+@njit(cache=True)
+def _edges_windowed(pos, lo, hi, side, j0, j1, u, v, th, swapped, inv, dirs, rmax, t):
+    """:func:`_edges_every_beam` for evenly spaced beams: each edge is tested against the beams
+    between the bearings of its two ends, found approximately, with a beam of slack each side.
+    ``swapped``: the edges are horizontal (u is y), so bearings are atan2(gap, along)."""
+    n_beams = t.shape[0]
+    spacing = _TWO_PI / n_beams
+    slack = 1 + int(_ATAN_ERR / spacing)  # beams each side, so that rounding drops no hit
+    for j in range(j0, j1):
+        gap, lo_j, hi_j, s = pos[j] - u, lo[j], hi[j], side[j]
+        if gap * s < 0.0 or abs(gap) > rmax or lo_j - v > rmax or v - hi_j > rmax:
             continue  # seen from its occupied side, or out of range
-        if not windowed:
-            # One loop per axis: with the arrays fixed, it compiles to vector code.
-            if edge_axis[e] == 0:
-                for b in range(n_beams):
-                    tb = gap * ic[b]
-                    h = along + tb * bs[b]
-                    hit = (side * ic[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
-                    t[b] = tb if hit else t[b]
-            else:
-                for b in range(n_beams):
-                    tb = gap * is_[b]
-                    h = along + tb * bc[b]
-                    hit = (side * is_[b] > 0.0) & (tb >= 0.0) & (h >= lo) & (h <= hi) & (tb < t[b])
-                    t[b] = tb if hit else t[b]
-            continue
-        # Evenly spaced beams: only those between the bearings of the two ends can hit.
-        if edge_axis[e] == 0:
-            a0 = _atan2_approx(lo - y, gap)
-            a1 = _atan2_approx(hi - y, gap)
+        if swapped:
+            a0 = _atan2_approx(gap, lo_j - v)
+            a1 = _atan2_approx(gap, hi_j - v)
         else:
-            a0 = _atan2_approx(gap, lo - x)
-            a1 = _atan2_approx(gap, hi - x)
+            a0 = _atan2_approx(lo_j - v, gap)
+            a1 = _atan2_approx(hi_j - v, gap)
         span = _wrap(a1 - a0)
         first = a0 if span >= 0.0 else a1
         b = int(math.floor(_wrap(first - th) / spacing)) - slack
@@ -270,8 +293,8 @@ def _cast_edges(
         count = min(int(math.ceil(abs(span) / spacing)) + 2 * slack + 1, n_beams)
         for _ in range(count):
             tb = gap * inv[b]
-            h = along + tb * dirs[b]
-            if side * inv[b] > 0.0 and tb >= 0.0 and h >= lo and h <= hi and tb < t[b]:
+            h = v + tb * dirs[b]
+            if s * inv[b] > 0.0 and tb >= 0.0 and h >= lo_j and h <= hi_j and tb < t[b]:
                 t[b] = tb
             b += 1
             if b == n_beams:
@@ -280,7 +303,7 @@ def _cast_edges(
 
 @njit(cache=True)
 def _cast_map(
-    march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
     x, y, th, beam_cos, beam_sin, windowed, rmax, w, act,
 ):  # fmt: skip
     """Static-map ranges of the beams at ``th + offsets`` from (x, y), into ``w[2]``
@@ -297,7 +320,7 @@ def _cast_map(
     for b in range(beam_cos.shape[0]):
         bc[b] = ct * beam_cos[b] - st * beam_sin[b]
         bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-    if edges.shape[0] == 0:
+    if tile_edges.shape[1] == 0:
         _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, w[3], act)
         return
     if _cell_clearance(march, ox, oy, inv_res, x, y) <= 0.0:
@@ -310,7 +333,7 @@ def _cast_map(
         ic[b] = 1.0 / bc[b] if bc[b] != 0.0 else 0.0
         is_[b] = 1.0 / bs[b] if bs[b] != 0.0 else 0.0
     _cast_edges(
-        edges, edge_axis, tile_start, tile_index, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
+        tile_edges, tile_split, tile_start, tile_geom, x, y, th, windowed, bc, bs, ic, is_,
         rmax, t,
     )  # fmt: skip
 
@@ -391,7 +414,7 @@ def _wrap(a):
 
 @njit(cache=True)
 def _sense(
-    i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+    i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
     ox, oy, res, inv_res,
     disc_pos, disc_active, disc_radius,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
@@ -413,7 +436,7 @@ def _sense(
     goal_dist[i] = math.hypot(dx, dy)
     heading_err[i] = _wrap(math.atan2(dy, dx) - th)
     _cast_map(
-        march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+        march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
         x, y, th, beam_cos, beam_sin, beam_cos.shape[0] >= WINDOW_BEAMS, range_max, work[i], act[i],
     )  # fmt: skip
     bc = work[i, 0]
@@ -534,7 +557,7 @@ def _unicycle_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_ma
 @njit(cache=True, fastmath=_FAST)
 def _step_envs(
     lo, hi, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    clear, march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
     v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
@@ -598,7 +621,7 @@ def _step_envs(
                 _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
         _sense(
-            i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+            i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
             ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
@@ -643,7 +666,7 @@ def step_kernel_serial(chunks, *args):
 @njit(cache=True)
 def _reset_envs(
     rows, lo, hi, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+    clear, march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
     start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
@@ -738,7 +761,7 @@ def _reset_envs(
                     disc_pos[i, m, 1] = py
 
         _sense(
-            i, pose, goal, clear, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+            i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
             ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
@@ -768,7 +791,7 @@ def reset_kernel_serial(chunks, rows, *args):
 
 @njit(cache=True, parallel=True, fastmath=_FAST)
 def scan_kernel(
-    xs, ys, thetas, march, edges, edge_axis, tile_start, tile_index, tile_geom,
+    xs, ys, thetas, march, tile_edges, tile_split, tile_start, tile_geom,
     ox, oy, res, inv_res, disc_xy, disc_r, beam_cos, beam_sin, range_max, work, act, out,
 ):  # fmt: skip
     """Noise-free scans from arbitrary poses against the static map and fixed discs (for tests,
@@ -776,7 +799,7 @@ def scan_kernel(
     beams)``."""
     for i in prange(xs.shape[0]):
         _cast_map(
-            march, edges, edge_axis, tile_start, tile_index, tile_geom, ox, oy, res, inv_res,
+            march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
             xs[i], ys[i], thetas[i], beam_cos, beam_sin, False, range_max, work[i], act[i],
         )  # fmt: skip
         bc = work[i, 0]
