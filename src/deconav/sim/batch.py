@@ -136,7 +136,9 @@ class BatchSim:
         # Below this many envs, launching threads costs more than it saves (4x at N = 1); with
         # one thread (set_sim_threads) the pool has nothing to add.
         self._serial = n < 16 or numba.get_num_threads() == 1
-        self._work = np.zeros((n, 6, b))  # per-env lidar scratch (directions, march state)
+        # Lidar scratch (directions, march state): each chunk of environments uses the row of
+        # its first one (see kernels._sense), so the rows in use stay in cache.
+        self._work = np.zeros((n, 6, b))
         self._act = np.zeros((n, b), dtype=np.int64)
 
         dt = ep.dt

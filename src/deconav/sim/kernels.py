@@ -233,7 +233,7 @@ def _cast_edges(
         _edges_every_beam(pos, lo, hi, side, j1, j2, y, x, is_, bc, t)
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, fastmath=_FAST, inline="always")
 def _edges_every_beam(pos, lo, hi, side, j0, j1, u, v, inv, dirs, t):
     """Edges ``j0..j1-1``, each the line ``u = pos`` for ``lo <= v <= hi``, against every beam:
     beam b crosses the line after ``(pos - u) * inv[b]`` metres, at ``v + that * dirs[b]``.
@@ -338,7 +338,7 @@ def _cast_map(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cast_disc_beams(x, y, bc, bs, cx, cy, r, t):
     """Shorten ranges ``t`` where beams ``(bc, bs)`` from (x, y) hit the disc (cx, cy, r) first."""
     fx = x - cx
@@ -414,12 +414,15 @@ def _wrap(a):
 
 @njit(cache=True)
 def _sense(
-    i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
+    i, slot, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
     ox, oy, res, inv_res,
     disc_pos, disc_active, disc_radius,
     beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
     ranges, clearance, goal_dist, heading_err,
 ):  # fmt: skip
+    """Observe environment ``i`` into ``ranges[i]``, ``clearance[i]``, ``goal_dist[i]`` and
+    ``heading_err[i]``, with ``work[slot]`` and ``act[slot]`` as the lidar's scratch: one row
+    per chunk of environments stays in L1 (a row per environment cost about 2 % at 256)."""
     x = pose[i, 0]
     y = pose[i, 1]
     th = pose[i, 2]
@@ -427,7 +430,10 @@ def _sense(
     cl = _clearance_at(clear, ox, oy, inv_res, x, y)
     for m in range(n_disc):
         if disc_active[i, m]:
-            dd = math.hypot(x - disc_pos[i, m, 0], y - disc_pos[i, m, 1]) - disc_radius[m]
+            dx, dy, r = x - disc_pos[i, m, 0], y - disc_pos[i, m, 1], disc_radius[m]
+            if dx * dx + dy * dy > (cl + r) * (cl + r) * (1.0 + 1e-9):
+                continue  # farther than the walls: hypot - r >= cl (the margin covers rounding)
+            dd = math.hypot(dx, dy) - r
             if dd < cl:
                 cl = dd
     clearance[i] = max(cl, 0.0)
@@ -437,11 +443,12 @@ def _sense(
     heading_err[i] = _wrap(math.atan2(dy, dx) - th)
     _cast_map(
         march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
-        x, y, th, beam_cos, beam_sin, beam_cos.shape[0] >= WINDOW_BEAMS, range_max, work[i], act[i],
+        x, y, th, beam_cos, beam_sin, beam_cos.shape[0] >= WINDOW_BEAMS, range_max,
+        work[slot], act[slot],
     )  # fmt: skip
-    bc = work[i, 0]
-    bs = work[i, 1]
-    t = work[i, 2]
+    bc = work[slot, 0]
+    bs = work[slot, 1]
+    t = work[slot, 2]
     windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     for m in range(n_disc):
         if disc_active[i, m]:
@@ -621,7 +628,7 @@ def _step_envs(
                 _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
         _sense(
-            i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
+            i, lo, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
             ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
@@ -761,7 +768,7 @@ def _reset_envs(
                     disc_pos[i, m, 1] = py
 
         _sense(
-            i, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
+            i, rows[lo], pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
             ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
