@@ -332,19 +332,21 @@ def train(
                         )  # fmt: skip
                         critic = pool.submit(_critic_backward, *critic_args) if pool else None
                         head, h, aux = agent.policy(mb_obs)
-                        mb_act, mb_adv = b_act.index_select(0, mb), b_adv.index_select(0, mb)
+                        mb_act, mb_logp, mb_adv = (
+                            x.index_select(0, mb) for x in (b_act, b_logp, b_adv)
+                        )
                         if cfg.norm_adv:
                             mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
                         # The clipped surrogate, the mean entropy, and two statistics: the k3
                         # estimate of KL(old || new) and the fraction of ratios clipped.
                         if agent.discrete:  # one compiled pass, forward and backward
                             pg_loss, ent, approx_kl, clip_frac = categorical_clipped_surrogate(
-                                head, mb_act, b_logp.index_select(0, mb), mb_adv, cfg.clip_coef
+                                head, mb_act, mb_logp, mb_adv, cfg.clip_coef
                             )
                         else:
                             logp, entropy = agent.log_prob_entropy(head, mb_act)
                             pg_loss, ent, approx_kl, clip_frac = clipped_surrogate(
-                                logp, entropy, b_logp.index_select(0, mb), mb_adv, cfg.clip_coef
+                                logp, entropy, mb_logp, mb_adv, cfg.clip_coef
                             )
                         if cfg.target_kl is not None and approx_kl > 1.5 * cfg.target_kl:
                             if critic is not None:

@@ -12,10 +12,10 @@ Each edge is a row ``(pos, lo, hi, side)`` with an axis: axis 0 is the vertical 
 edge is seen only by beams that travel toward ``side``.
 
 Edges are listed per square tile of the map (:func:`tile_index`): a tile keeps the edges within
-lidar range of any point in it, so a large floor plan costs what its neighbourhood costs. For the
-cast the lists are also copied out tile by tile (:attr:`EdgeIndex.tile_edges`), the vertical edges of
-a tile first: a beam loop then reads each tile's edges from contiguous memory and never branches
-on the axis.
+lidar range of any point in it, so a large floor plan costs what its neighbourhood costs. For
+the cast the lists are also copied out tile by tile (:attr:`EdgeIndex.tile_edges`), each tile's
+vertical edges first: a beam loop then reads a tile's edges from contiguous memory and never
+branches on the axis.
 """
 
 from __future__ import annotations
@@ -80,9 +80,9 @@ class EdgeIndex:
     """Edges of a map and, per tile, the ones a lidar of range ``range_max`` can reach.
 
     ``geometry`` is ``(x0, y0, 1 / tile, cols, rows)`` of the tile grid; the edges of tile
-    ``(r, c)`` are ``index[start[k]:start[k + 1]]`` with ``k = r * cols + c``, the vertical ones
-    (axis 0) before ``split[k]``. ``tile_edges`` is ``edges[index].T``, ``(4, len(index))``: per tile
-    entry the edge's ``pos``, ``lo``, ``hi`` and ``side``, contiguous for the cast.
+    ``(r, c)`` are ``index[start[k]:start[k + 1]]`` with ``k = r * cols + c``, the vertical
+    ones (axis 0) before ``split[k]``. ``tile_edges`` is ``edges[index].T``, ``(4, len(index))``:
+    per tile entry the edge's ``pos``, ``lo``, ``hi`` and ``side``, contiguous for the cast.
     """
 
     edges: np.ndarray
