@@ -1,7 +1,8 @@
 """Time one PPO minibatch step (forward, backward, gradient clipping, Adam) of our actor-critic
 beside the same network built from plain torch layers (``nn.Tanh``, ``nn.Linear`` heads, as
-Stable-Baselines3 builds it), and ours with the critic's half of the step in a second thread
-(the trainer's ``update_threads = 2``), alternated in one process.
+Stable-Baselines3 builds it) with the loss written in torch operations, and ours with the
+critic's half of the step in a second thread (the trainer's ``update_threads = 2``), with our
+compiled policy loss and with the torch one, alternated in one process.
 
     python benchmarks/update_step.py [--rows 1024 2048] [--repeats 7] [--json out.json]
 
@@ -25,6 +26,7 @@ from deconav.agents.activations import FastTanh
 from deconav.agents.config import PPOConfig
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic, HeadLinear
+from deconav.agents.policy_loss import categorical_clipped_surrogate, clipped_surrogate
 from deconav.bench.sim import cpu_model
 
 
@@ -48,9 +50,11 @@ def step_time(
     steps: int = 40,
     repeats: int = 7,
     pool: ThreadPoolExecutor | None = None,
+    fused: bool = True,
 ) -> float:
     """Median milliseconds of one minibatch step over ``repeats`` timings of ``steps`` steps;
-    with ``pool``, the critic's forward and backward run there beside the actor's."""
+    with ``pool``, the critic's forward and backward run there beside the actor's; ``fused``:
+    the policy loss is the trainer's compiled one, else the same written with torch ops."""
     opt = torch.optim.Adam(agent.parameters(), lr=3e-4, eps=1e-5, fused=True)
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(rows, 30, generator=g)
@@ -66,10 +70,12 @@ def step_time(
         opt.zero_grad(set_to_none=True)
         beside = pool.submit(critic) if pool is not None else None
         head, _, _ = agent.policy(obs)
-        logp, entropy = agent.log_prob_entropy(head, act)
-        ratio = (logp - old_logp).exp()
-        pg = torch.max(-adv * ratio, -adv * ratio.clamp(0.8, 1.2)).mean()
-        (pg - 0.01 * entropy.mean()).backward()
+        if fused:  # as the trainer computes it
+            pg, ent, _, _ = categorical_clipped_surrogate(head, act, old_logp, adv, 0.2)
+        else:  # the torch expression
+            logp, entropy = agent.log_prob_entropy(head, act)
+            pg, ent, _, _ = clipped_surrogate(logp, entropy, old_logp, adv, 0.2)
+        (pg - 0.01 * ent).backward()
         if beside is not None:
             beside.result()
         else:
@@ -101,22 +107,26 @@ def main() -> None:
     pool = ThreadPoolExecutor(1, initializer=torch.set_flush_denormal, initargs=(True,))
     torch.set_flush_denormal(True)  # as the trainer
     for rows in args.rows:
-        ours, plain, split = [], [], []
+        ours, plain, split, torch_loss = [], [], [], []
         for _ in range(3):  # alternated, so all see the same machine load
             ours.append(step_time(agent, rows, repeats=args.repeats))
-            plain.append(step_time(twin, rows, repeats=args.repeats))
+            plain.append(step_time(twin, rows, repeats=args.repeats, fused=False))
             split.append(step_time(agent, rows, repeats=args.repeats, pool=pool))
-        o, p, s = statistics.median(ours), statistics.median(plain), statistics.median(split)
+            torch_loss.append(step_time(agent, rows, repeats=args.repeats, pool=pool, fused=False))
+        o, p = statistics.median(ours), statistics.median(plain)
+        s, t = statistics.median(split), statistics.median(torch_loss)
         res["rows"][rows] = {
             "ours_ms": o,
             "plain_torch_ms": p,
             "ours_update_threads_2_ms": s,
+            "ours_update_threads_2_torch_loss_ms": t,
             "speedup": p / o,
             "speedup_update_threads_2": o / s,
         }
         print(
-            f"{rows:5d} rows: ours {o:6.2f} ms, plain torch layers {p:6.2f} ms ({p / o:.2f}x); "
-            f"critic beside actor {s:6.2f} ms ({o / s:.2f}x ours)"
+            f"{rows:5d} rows: ours {o:6.2f} ms, plain torch layers and loss {p:6.2f} ms "
+            f"({p / o:.2f}x); critic beside actor {s:6.2f} ms ({o / s:.2f}x ours), "
+            f"the same with the torch loss {t:6.2f} ms"
         )
     if args.json:
         with open(args.json, "w") as f:
