@@ -387,6 +387,38 @@ def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
                 sim.reset(done)
 
 
+@pytest.mark.parametrize("n_edges", [0, 1, 2, 5, 8])
+def test_every_beam_edge_loop_equals_a_plain_minimum(n_edges):
+    """The compiled loop takes edges two at a time (and an odd one alone): its ranges must be
+    the plain minimum over edges of the hit distances, beam by beam, for even and odd counts
+    and an empty range, against a NumPy reference written without the loop's tricks."""
+    from deconav.sim import kernels
+
+    rng = np.random.default_rng(n_edges)
+    scans_with_hits = 0
+    for _ in range(20):
+        lo = rng.uniform(-2.0, 1.0, n_edges)
+        table = np.stack(  # rows pos, lo, hi, side: lines u = pos for lo <= v <= hi
+            [rng.uniform(-2.0, 2.0, n_edges), lo, lo + rng.uniform(0.1, 2.0, n_edges),
+             rng.choice([-1.0, 1.0], n_edges)]
+        )  # fmt: skip
+        u, v = rng.uniform(-1.0, 1.0, 2)
+        ang = rng.uniform(-np.pi, np.pi) + np.arange(24) * 2 * np.pi / 24
+        du, dv = np.cos(ang), np.sin(ang)
+        inv = np.where(du != 0.0, 1.0 / du, 0.0)
+        t = np.full(24, 3.5)
+        kernels._edges_every_beam(*table, 0, n_edges, u, v, inv, dv, t)
+        want = np.full(24, 3.5)
+        for pos, e_lo, e_hi, side in table.T:
+            dist = (pos - u) * inv  # along each beam to the line
+            at = v + dist * dv
+            hit = (side * inv > 0) & (dist >= 0) & (at >= e_lo) & (at <= e_hi)
+            want = np.where(hit, np.minimum(want, dist), want)
+        np.testing.assert_allclose(t, want, rtol=0, atol=1e-12)
+        scans_with_hits += bool((t < 3.5).any())
+    assert scans_with_hits >= (5 if n_edges else 0)  # the edges are hit: a real test
+
+
 @pytest.mark.parametrize("name", ["env2-static", "floor20-static"])
 def test_dense_batchsim_scans_equal_testing_every_edge_against_every_beam(name):
     """The simulator tests each edge only against the beams in its angular window (from
