@@ -202,7 +202,7 @@ def _atan2_approx(y, x):
     return -a if y < 0.0 else a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cast_edges(
     tile_edges, tile_split, tile_start, tile_geom, x, y, th, windowed, bc, bs, ic, is_, rmax, t,
 ):  # fmt: skip
@@ -301,7 +301,7 @@ def _edges_windowed(pos, lo, hi, side, j0, j1, u, v, th, swapped, inv, dirs, rma
                 b = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cast_map(
     march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
     x, y, th, beam_cos, beam_sin, windowed, rmax, w, act,
