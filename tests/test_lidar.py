@@ -389,7 +389,7 @@ def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
 
 @pytest.mark.parametrize("n_edges", [0, 1, 2, 5, 8])
 def test_every_beam_edge_loop_equals_a_plain_minimum(n_edges):
-    """The compiled loop takes edges two at a time (and an odd one alone): its ranges must be
+    """The compiled loop takes edges two at a time (an odd last one with itself): its ranges must be
     the plain minimum over edges of the hit distances, beam by beam, for even and odd counts
     and an empty range, against a NumPy reference written without the loop's tricks."""
     from deconav.sim import kernels

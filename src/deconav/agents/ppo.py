@@ -320,21 +320,22 @@ def train(
                     perm = torch.randperm(T * N, generator=gen)
                     for lo in range(0, T * N, cfg.minibatch_size):
                         mb = perm[lo : lo + cfg.minibatch_size]
-                        mb_obs = b_obs.index_select(0, mb)  # 3x faster than b_obs[mb] here
+                        # index_select: 3x faster than b_obs[mb] here, the same copy.
+                        mb_obs, mb_act, mb_logp, mb_adv, mb_ret, mb_val = (
+                            x.index_select(0, mb)
+                            for x in (b_obs, b_act, b_logp, b_adv, b_ret, b_val)
+                        )
+                        mb_ca = (
+                            (b_ca_ret[mb], b_ca_val[mb]) if b_ca_ret is not None else (None, None)
+                        )
                         optimizer.zero_grad(set_to_none=True)
 
                         # The critic's half runs beside the actor's (update_threads = 2): the
                         # two networks share no parameters, so every gradient is bitwise the
                         # one of a single thread; only the clipping and Adam below need both.
-                        critic_args = (
-                            agent, mb_obs, b_ret[mb], b_val[mb],
-                            b_ca_ret[mb] if b_ca_ret is not None else None, b_ca_val[mb], cfg,
-                        )  # fmt: skip
+                        critic_args = (agent, mb_obs, mb_ret, mb_val, *mb_ca, cfg)
                         critic = pool.submit(_critic_backward, *critic_args) if pool else None
                         head, h, aux = agent.policy(mb_obs)
-                        mb_act, mb_logp, mb_adv = (
-                            x.index_select(0, mb) for x in (b_act, b_logp, b_adv)
-                        )
                         if cfg.norm_adv:
                             mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
                         # The clipped surrogate, the mean entropy, and two statistics: the k3
@@ -463,7 +464,7 @@ def _critic_backward(
     ret: torch.Tensor,
     old_v: torch.Tensor,
     ca_ret: torch.Tensor | None,
-    old_ca_v: torch.Tensor,
+    old_ca_v: torch.Tensor | None,
     cfg: PPOConfig,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The critic's half of a minibatch step: the value loss (and CACritic's, with credit

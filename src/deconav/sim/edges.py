@@ -168,14 +168,14 @@ def tile_index(
         near &= np.where(vertical[None, :], faces_x, faces_y[r][None, :])
         for c in range(cols):
             found = np.flatnonzero(near[c])
-            found = np.r_[found[vertical[found]], found[~vertical[found]]]
-            lists.append(found)
+            is_vertical = vertical[found]
+            lists.append(np.r_[found[is_vertical], found[~is_vertical]])
             counts[r * cols + c] = len(found)
-            n_vertical[r * cols + c] = np.count_nonzero(vertical[found])
+            n_vertical[r * cols + c] = np.count_nonzero(is_vertical)
     start = np.zeros(rows * cols + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
     geometry = np.array([x0, y0, 1.0 / tile, cols, rows], dtype=np.float64)
     split = start[:-1] + n_vertical
-    table = np.ascontiguousarray(np.asarray(edges, dtype=np.float64)[index].T.reshape(4, -1))
+    table = np.ascontiguousarray(edges[index].T)
     return EdgeIndex(edges, axis.astype(np.int64), start, index, geometry, split, table)

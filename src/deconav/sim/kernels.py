@@ -240,13 +240,14 @@ def _edges_every_beam(pos, lo, hi, side, j0, j1, u, v, inv, dirs, t):
 
     Branch-free per beam, so the beam loop compiles to vector code; two edges per pass over the
     beams halve the loads and stores of ``t`` (2.2x faster than one edge per pass at 24 beams,
-    bitwise the same ranges: the minimum does not depend on the order).
+    bitwise the same ranges: the minimum does not depend on the order). An odd last edge is
+    paired with itself: testing an edge twice leaves the minimum as it is.
     """
     n_beams = t.shape[0]
-    j = j0
-    while j + 1 < j1:
+    for j in range(j0, j1, 2):
+        k = min(j + 1, j1 - 1)
         g0, lo0, hi0, s0 = pos[j] - u, lo[j], hi[j], side[j]
-        g1, lo1, hi1, s1 = pos[j + 1] - u, lo[j + 1], hi[j + 1], side[j + 1]
+        g1, lo1, hi1, s1 = pos[k] - u, lo[k], hi[k], side[k]
         for b in range(n_beams):
             tt = t[b]
             ib = inv[b]
@@ -258,14 +259,6 @@ def _edges_every_beam(pos, lo, hi, side, j0, j1, u, v, inv, dirs, t):
             h = v + tb * dirs[b]
             hit = (s1 * ib > 0.0) & (tb >= 0.0) & (h >= lo1) & (h <= hi1) & (tb < tt)
             t[b] = tb if hit else tt
-        j += 2
-    if j < j1:
-        g0, lo0, hi0, s0 = pos[j] - u, lo[j], hi[j], side[j]
-        for b in range(n_beams):
-            tb = g0 * inv[b]
-            h = v + tb * dirs[b]
-            hit = (s0 * inv[b] > 0.0) & (tb >= 0.0) & (h >= lo0) & (h <= hi0) & (tb < t[b])
-            t[b] = tb if hit else t[b]
 
 
 @njit(cache=True)
@@ -441,15 +434,14 @@ def _sense(
     dy = goal[i, 1] - y
     goal_dist[i] = math.hypot(dx, dy)
     heading_err[i] = _wrap(math.atan2(dy, dx) - th)
+    windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     _cast_map(
         march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
-        x, y, th, beam_cos, beam_sin, beam_cos.shape[0] >= WINDOW_BEAMS, range_max,
-        work[slot], act[slot],
+        x, y, th, beam_cos, beam_sin, windowed, range_max, work[slot], act[slot],
     )  # fmt: skip
     bc = work[slot, 0]
     bs = work[slot, 1]
     t = work[slot, 2]
-    windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     for m in range(n_disc):
         if disc_active[i, m]:
             cx, cy, r = disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m]
