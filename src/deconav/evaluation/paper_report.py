@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from deconav.evaluation.curves import Curve, aggregate, plot_curves
-from deconav.evaluation.paper_results import LABEL, Results, aggregate_section, faster, pct
-from deconav.evaluation.reproduce import (
+from deconav.evaluation.paper_plan import (
+    LABEL,
     PAPER_TABLE_I,
     PICTURES,
     PLANNERS,
@@ -23,6 +23,7 @@ from deconav.evaluation.reproduce import (
     Profile,
     shipped_models,
 )
+from deconav.evaluation.paper_results import Results, aggregate_section, faster, pct
 
 _SHIPPED_NOTE = "map-based cues in the observation; recipe in its info.json"
 
@@ -110,16 +111,53 @@ def _commit() -> str:
         return "unknown"
 
 
+class _Report:
+    """What every section of the report reads, and the paper's claims they have checked so far
+    (``(claim, held, evidence)``; held is True, False, None when not measurable, or
+    ``"inconclusive"``)."""
+
+    def __init__(self, profile: Profile, layout: Layout):
+        self.profile, self.layout = profile, layout
+        self.root, self.figs = layout.root, layout.root / "figures"
+        self.res = Results(profile, layout)
+        self.ep, self.t1 = profile.episodes, profile.table_episodes
+        self.claims: list[tuple[str, bool | str | None, str]] = []
+
+    def curves(self, scenario: str, algos, column: str, smooth: int = 1):
+        return _curves(self.layout, self.profile, scenario, algos, column, smooth=smooth)
+
+    def controller(self, scenario: str, method: str) -> str:
+        """What ``deconav eval`` takes for ``method``: seed 0's run, or the planner's name."""
+        if method in TRAINING[scenario]:
+            return _shown(self.layout.run(scenario, method, self.profile.seeds[0]))
+        return method
+
+
 def write_paper_report(profile: Profile, layout: Layout) -> Path:
     """Write ``layout.root/report.md`` and its figures; returns the report's path."""
-    root, figs = layout.root, layout.root / "figures"
-    res = Results(profile, layout)
-    ep, t1 = profile.episodes, profile.table_episodes
+    r = _Report(profile, layout)
+    lines = _header(r)
+    lines += _fig8_9(r)
+    lines += _fig10(r)
+    lines += _fig11_12(r)
+    lines += _table_i(r)
+    lines += _dynamic(r)
+    lines += aggregate_section(r.res)
+    lines += _every_evaluation(r)
+    lines += _claims_held(r)  # after every section that checks a claim
+    lines += _pictures(r)
+    report = r.root / "report.md"
+    report.write_text("\n".join(lines) + "\n")
+    return report
+
+
+def _header(r: _Report) -> list[str]:
+    profile, root = r.profile, r.root
     seeds = ", ".join(map(str, profile.seeds))
     lines = [
         "# The paper's experiments, reproduced with deconav",
         "",
-        f"Profile **{profile.name}** (training seeds {seeds}; {ep} held-out episodes per method "
+        f"Profile **{profile.name}** (training seeds {seeds}; {r.ep} held-out episodes per method "
         f"and scenario, suite seed 0). Generated {time.strftime('%Y-%m-%d %H:%M')} at commit "
         f"`{_commit()}`{_jobs_commit(root)} on {platform.machine()} with {_cpus()} CPUs; "
         f"{_timing(root)}. Command: `deconav reproduce"
@@ -136,31 +174,34 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             f"> The {profile.name} profile trains for a fraction of the full budgets: "
             "its numbers show the pipeline, not the methods' final quality.",
         ]
-    claims: list[tuple[str, bool | None, str]] = []
+    return lines
 
-    # -- Fig. 8 / 9 ------------------------------------------------------------------------------
-    lines += ["", "## Fig. 8 and 9: PPO, PPO-S and PPO-SC on environment 1", ""]
+
+def _fig8_9(r: _Report) -> list[str]:
+    """Fig. 8 and 9: PPO, PPO-S and PPO-SC on environment 1; plain PPO stays in place, PPO-SC
+    learns faster than PPO-S."""
+    lines = ["", "## Fig. 8 and 9: PPO, PPO-S and PPO-SC on environment 1", ""]
     auc = {}
     for k, scenario in enumerate(("env1-static", "env1-dynamic")):
         algos = ("ppo", "ppo-s", "ppo-sc")
-        ret = _curves(layout, profile, scenario, algos, "episode_return", smooth=5)
-        suc = _curves(layout, profile, scenario, algos, "eval_success_rate")
+        ret = r.curves(scenario, algos, "episode_return", smooth=5)
+        suc = r.curves(scenario, algos, "eval_success_rate")
         png = _figure(
-            figs / f"fig{8 + k}-{scenario}.png",
+            r.figs / f"fig{8 + k}-{scenario}.png",
             [
                 (f"{scenario}: episode return (training)", ret, "episode return", False, None),
                 (f"{scenario}: greedy success on evaluation episodes", suc, "success", True, None),
             ],
         )
-        lines += [f"![Fig. {8 + k}]({png.relative_to(root)})", ""]
+        lines += [f"![Fig. {8 + k}]({png.relative_to(r.root)})", ""]
         auc[scenario] = {a: _auc(suc[LABEL[a]]) for a in algos}
-    ppo_final = res.method("env1-static", "ppo", ep)
+    ppo_final = r.res.method("env1-static", "ppo", r.ep)
     if ppo_final:
         stays = (
             ppo_final["success_rate"] < 0.5
             and ppo_final["timeout_rate"] > ppo_final["collision_rate"]
         )
-        claims.append(
+        r.claims.append(
             (
                 "Plain PPO fails on env1-static and ends up staying in place (Fig. 8a).",
                 stays,
@@ -169,41 +210,47 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             )
         )
     for scenario, a in auc.items():
-        claims.append(
+        r.claims.append(
             (
                 f"PPO-SC learns faster than PPO-S on {scenario} (Fig. {8 if 'static' in scenario else 9}b).",
-                *faster(res, scenario, "ppo-sc", "ppo-s", a),
+                *faster(r.res, scenario, "ppo-sc", "ppo-s", a),
             )
         )
+    return lines
 
-    # -- Fig. 10 ---------------------------------------------------------------------------------
-    lines += ["## Fig. 10: PPO-S and PPO-SA, static and dynamic", ""]
+
+def _fig10(r: _Report) -> list[str]:
+    """Fig. 10: PPO-S and PPO-SA, static and dynamic; PPO-SA learns faster."""
+    lines = ["## Fig. 10: PPO-S and PPO-SA, static and dynamic", ""]
     panels = []
     for scenario in ("env1-static", "env1-dynamic"):
-        ret = _curves(layout, profile, scenario, ("ppo-s", "ppo-sa"), "episode_return", smooth=5)
-        suc = _curves(layout, profile, scenario, ("ppo-s", "ppo-sa"), "eval_success_rate")
+        ret = r.curves(scenario, ("ppo-s", "ppo-sa"), "episode_return", smooth=5)
+        suc = r.curves(scenario, ("ppo-s", "ppo-sa"), "eval_success_rate")
         panels += [
             (f"{scenario}: episode return", ret, "episode return", False, None),
             (f"{scenario}: greedy success", suc, "success", True, None),
         ]
         a = {"ppo-sa": _auc(suc["PPO-SA"]), "ppo-s": _auc(suc["PPO-S"])}
-        claims.append(
+        r.claims.append(
             (
                 f"PPO-SA learns faster than PPO-S on {scenario} (Fig. 10).",
-                *faster(res, scenario, "ppo-sa", "ppo-s", a),
+                *faster(r.res, scenario, "ppo-sa", "ppo-s", a),
             )
         )
-    png = _figure(figs / "fig10.png", panels[:2])
-    png2 = _figure(figs / "fig10-dynamic.png", panels[2:])
-    lines += [
-        f"![Fig. 10 static]({png.relative_to(root)})",
+    png = _figure(r.figs / "fig10.png", panels[:2])
+    png2 = _figure(r.figs / "fig10-dynamic.png", panels[2:])
+    return lines + [
+        f"![Fig. 10 static]({png.relative_to(r.root)})",
         "",
-        f"![Fig. 10 dynamic]({png2.relative_to(root)})",
+        f"![Fig. 10 dynamic]({png2.relative_to(r.root)})",
         "",
     ]
 
-    # -- Fig. 11 / 12 ----------------------------------------------------------------------------
-    lines += [
+
+def _fig11_12(r: _Report) -> list[str]:
+    """Fig. 11 and 12: the path-difference ratio over training, the planners as reference
+    lines; PPO-S finds shorter paths than the planners."""
+    lines = [
         "## Fig. 11 and 12: path-difference ratio (L - L*) / L* over training",
         "",
         "L* is the geodesic optimum (fast marching on the grid inflated by the collision "
@@ -214,37 +261,34 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
     for k, (scenario, algos) in enumerate(
         (("env1-static", ("ppo-s", "ddpg")), ("env2-static", ("ppo-s", "ppo-sca", "ddpg")))
     ):
-        ratio = _curves(layout, profile, scenario, algos, "eval_path_ratio")
+        ratio = r.curves(scenario, algos, "eval_path_ratio")
         refs = {}
         for planner in PLANNERS[scenario]:
-            s = res.method(scenario, planner, ep)
+            s = r.res.method(scenario, planner, r.ep)
             refs[LABEL[planner]] = s["path_ratio_mean"] if s else None
+        title = f"{scenario}: path-difference ratio of successes"
         png = _figure(
-            figs / f"fig{11 + k}-{scenario}.png",
-            [
-                (
-                    f"{scenario}: path-difference ratio of successes",
-                    ratio,
-                    "(L - L*) / L*",
-                    True,
-                    refs,
-                )
-            ],
+            r.figs / f"fig{11 + k}-{scenario}.png", [(title, ratio, "(L - L*) / L*", True, refs)]
         )
-        lines += [f"![Fig. {11 + k}]({png.relative_to(root)})", ""]
-        ours = res.method(scenario, "ppo-s", ep)
+        lines += [f"![Fig. {11 + k}]({png.relative_to(r.root)})", ""]
+        ours = r.res.method(scenario, "ppo-s", r.ep)
         best_planner = min((v for v in refs.values() if v is not None), default=None)
         if ours and ours["path_ratio_mean"] is not None and best_planner is not None:
-            claims.append(
+            r.claims.append(
                 (
                     f"PPO-S finds shorter paths than the planners on {scenario} (Fig. {11 + k}).",
                     ours["path_ratio_mean"] < best_planner,
                     f"PPO-S {pct(ours['path_ratio_mean'])} %, best planner {pct(best_planner)} %",
                 )
             )
+    return lines
 
-    # -- Table I ---------------------------------------------------------------------------------
-    lines += [
+
+def _table_i(r: _Report) -> list[str]:
+    """Table I: success on env2-static beside the paper's; our best PPO variant reaches 94 %
+    and beats DDPG, A* and RRT."""
+    ep, t1 = r.ep, r.t1
+    lines = [
         "## Table I: success on static environment 2",
         "",
         f"Ours over {t1} trials (the paper's 50; trained methods: median over seeds, each "
@@ -255,17 +299,14 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         f"| method | paper (50 trials) | ours, {t1} trials | ours, {ep} episodes | command |",
         "|---|---|---|---|---|",
     ]
-    table_methods = ("ppo-s", "ppo-sca", "ddpg", "astar", "rrt-connect", "rrt-star", "rrt")
     ours_best = {}
-    for method in table_methods:
-        small, big = res.method("env2-static", method, t1), res.method("env2-static", method, ep)
-        paper = PAPER_TABLE_I.get(LABEL[method])
-        ctrl = (
-            _shown(layout.run("env2-static", method, profile.seeds[0]))
-            if method in TRAINING["env2-static"]
-            else method
+    for method in ("ppo-s", "ppo-sca", "ddpg", "astar", "rrt-connect", "rrt-star", "rrt"):
+        small, big = (
+            r.res.method("env2-static", method, t1),
+            r.res.method("env2-static", method, ep),
         )
-        cmd = f"`deconav eval env2-static {ctrl} --episodes {ep} --seed 0`"
+        paper = PAPER_TABLE_I.get(LABEL[method])
+        cmd = f"`deconav eval env2-static {r.controller('env2-static', method)} --episodes {ep} --seed 0`"
         if small is None or big is None:
             lines.append(f"| {LABEL[method]} | {paper or '-'} | missing | missing | {cmd} |")
             continue
@@ -281,30 +322,35 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
             f"({pct(lo)} - {pct(hi)}) | {cmd} |"
         )
         ours_best[method] = big["success_rate"]
-    if ours_best:
-        rl = [m for m in ("ppo-s", "ppo-sca") if m in ours_best]
-        best_rl = max(rl, key=ours_best.get) if rl else None
-        others = {m: v for m, v in ours_best.items() if m not in rl}
-        if best_rl:
-            claims.append(
-                (
-                    "Our best PPO variant reaches the paper's 94 % on env2-static (Table I).",
-                    ours_best[best_rl] >= 0.94,
-                    f"{LABEL[best_rl]} {pct(ours_best[best_rl])} % over {ep} episodes",
-                )
+    rl = [m for m in ("ppo-s", "ppo-sca") if m in ours_best]
+    if not rl:
+        return lines
+    best_rl = max(rl, key=ours_best.get)
+    others = {m: v for m, v in ours_best.items() if m not in rl}
+    r.claims.append(
+        (
+            "Our best PPO variant reaches the paper's 94 % on env2-static (Table I).",
+            ours_best[best_rl] >= 0.94,
+            f"{LABEL[best_rl]} {pct(ours_best[best_rl])} % over {ep} episodes",
+        )
+    )
+    if others:
+        top = max(others, key=others.get)
+        r.claims.append(
+            (
+                "PPO beats DDPG, A* and RRT on env2-static (Table I).",
+                ours_best[best_rl] > others[top],
+                f"{LABEL[best_rl]} {pct(ours_best[best_rl])} %, best other {LABEL[top]} {pct(others[top])} %",
             )
-            if others:
-                top = max(others, key=others.get)
-                claims.append(
-                    (
-                        "PPO beats DDPG, A* and RRT on env2-static (Table I).",
-                        ours_best[best_rl] > others[top],
-                        f"{LABEL[best_rl]} {pct(ours_best[best_rl])} %, best other {LABEL[top]} {pct(others[top])} %",
-                    )
-                )
+        )
+    return lines
 
-    # -- dynamic scenes ----------------------------------------------------------------------------
-    lines += [
+
+def _dynamic(r: _Report) -> list[str]:
+    """The dynamic scenes: PPO-SA against planning once and replanning A* (and the shipped
+    models beyond the paper); PPO-SA copes better than replanning A*."""
+    ep = r.ep
+    lines = [
         "",
         "## Dynamic scenes: PPO-SA against planning once and replanning A*",
         "",
@@ -312,14 +358,13 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
         "|---|---|---|---|---|---|",
     ]
     for scenario in ("env1-dynamic", "env2-dynamic"):
-        rows = []  # (label, summary, controller argument)
-        for method in ("ppo-sa", "astar", "astar-replan"):
-            trained = method in TRAINING[scenario]
-            ctrl = _shown(layout.run(scenario, method, profile.seeds[0])) if trained else method
-            rows.append((LABEL[method], res.method(scenario, method, ep), ctrl))
+        rows = [  # (label, summary, controller argument)
+            (LABEL[m], r.res.method(scenario, m, ep), r.controller(scenario, m))
+            for m in ("ppo-sa", "astar", "astar-replan")
+        ]
         for name, shipped, path in shipped_models(scenario):
             label = f"{LABEL[name]} (shipped, beyond the paper: {_SHIPPED_NOTE})"
-            rows.append((label, res.one(scenario, shipped, ep), _shown(path)))
+            rows.append((label, r.res.one(scenario, shipped, ep), _shown(path)))
         for label, s, ctrl in rows:
             cmd = f"`deconav eval {scenario} {ctrl} --episodes {ep} --seed 0`"
             if s is None:
@@ -330,29 +375,29 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 f"| {scenario} | {label} | {pct(s['success_rate'])} ({pct(lo)} - "
                 f"{pct(hi)}) | {pct(s['collision_rate'])} | {pct(s['timeout_rate'])} | {cmd} |"
             )
-        rl, rp = res.method(scenario, "ppo-sa", ep), res.method(scenario, "astar-replan", ep)
+        rl, rp = r.res.method(scenario, "ppo-sa", ep), r.res.method(scenario, "astar-replan", ep)
         if rl and rp:
-            claims.append(
+            r.claims.append(
                 (
                     f"PPO-SA copes with moving obstacles better than (replanning) A* on {scenario}.",
                     rl["success_rate"] > rp["success_rate"],
                     f"PPO-SA {pct(rl['success_rate'])} %, replanning A* {pct(rp['success_rate'])} %",
                 )
             )
+    return lines
 
-    lines += aggregate_section(res)
 
-    # -- every evaluation --------------------------------------------------------------------------
-    lines += [
+def _every_evaluation(r: _Report) -> list[str]:
+    lines = [
         "",
-        f"## Every evaluation ({ep} held-out episodes)",
+        f"## Every evaluation ({r.ep} held-out episodes)",
         "",
         "| scenario | method | success (95 % CI) | collision | timeout | path ratio |",
         "|---|---|---|---|---|---|",
     ]
     for scenario in TRAINING:
         for method in (*TRAINING[scenario], *PLANNERS.get(scenario, ())):
-            s = res.method(scenario, method, ep)
+            s = r.res.method(scenario, method, r.ep)
             if s is None:
                 continue
             lo, hi = s["success_ci95"]
@@ -360,32 +405,33 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
                 f"| {scenario} | {LABEL[method]} | {pct(s['success_rate'])} ({pct(lo)} - {pct(hi)}) "
                 f"| {pct(s['collision_rate'])} | {pct(s['timeout_rate'])} | {pct(s['path_ratio_mean'])} |"
             )
+    return lines
 
-    # -- claims ------------------------------------------------------------------------------------
-    lines += ["", "## Which of the paper's claims held", ""]
+
+def _claims_held(r: _Report) -> list[str]:
+    lines = ["", "## Which of the paper's claims held", ""]
     words = {True: "held", False: "did not hold", None: "not measurable"}
-    for claim, held, evidence in claims:
+    for claim, held, evidence in r.claims:
         verdict = words.get(held, held)  # or "inconclusive": the runs cannot tell
         lines.append(f"- **{verdict}**: {claim} ({evidence})")
+    return lines
 
-    # -- pictures ----------------------------------------------------------------------------------
-    lines += ["", "## One episode per method (episode seed 1)", ""]
+
+def _pictures(r: _Report) -> list[str]:
+    lines = ["", "## One episode per method (episode seed 1)", ""]
     for scenario, methods in PICTURES.items():
         cells = []
         for method in methods:
-            pic = layout.picture(scenario, method)
+            pic = r.layout.picture(scenario, method)
             if pic.is_file():
-                cells.append(f"![{LABEL[method]} on {scenario}]({pic.relative_to(root)})")
+                cells.append(f"![{LABEL[method]} on {scenario}]({pic.relative_to(r.root)})")
         lines += [
             f"**{scenario}**: " + ", ".join(LABEL[m] for m in methods),
             "",
             " ".join(cells),
             "",
         ]
-
-    report = root / "report.md"
-    report.write_text("\n".join(lines) + "\n")
-    return report
+    return lines
 
 
 def _cpus() -> int:

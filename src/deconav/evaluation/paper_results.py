@@ -10,23 +10,8 @@ import numpy as np
 
 from deconav.evaluation import aggregate as agg
 from deconav.evaluation.curves import read_series
-from deconav.evaluation.reproduce import TRAINING, Layout, Profile
+from deconav.evaluation.paper_plan import LABEL, TRAINING, Layout, Profile
 from deconav.evaluation.stats import wilson_interval
-
-LABEL = {
-    "ppo": "PPO",
-    "ppo-s": "PPO-S",
-    "ppo-sc": "PPO-SC",
-    "ppo-sa": "PPO-SA",
-    "ppo-sca": "PPO-SCA",
-    "ddpg": "DDPG",
-    "astar": "A*",
-    "astar-replan": "A* (replanning)",
-    "rrt": "RRT",
-    "rrt-connect": "RRT-Connect",
-    "rrt-star": "RRT*",
-    "ppo-sca-lookahead": "PPO-SCA with tracks and lookahead",
-}
 
 
 def pct(x: float | None) -> str:
