@@ -430,6 +430,20 @@ def test_acceleration_limits():
     np.testing.assert_allclose(sim.vel[0], (0.12, 0.0))
 
 
+def test_a_rebound_limit_reaches_the_next_step():
+    """The kernels' arguments are built once and kept: rebinding an attribute after a step (as
+    a test of the lookahead does with the acceleration limits) must still take effect."""
+    sim = BatchSim(open_world(), 1, seed=0)  # not the shared one: its limits change here
+    dt = sim.world.episode.dt
+    put(sim, 0.0, 0.0, 0.0)
+    sim.step(np.array([[0.22, 2.0]]))
+    np.testing.assert_allclose(sim.vel[0], (0.22, 2.0))  # no limits: reached at once
+    sim.dv_max, sim.dw_max = 0.5 * dt, 2.0 * dt
+    put(sim, 0.0, 0.0, 0.0)
+    sim.step(np.array([[0.22, 2.0]]))
+    np.testing.assert_allclose(sim.vel[0], (0.5 * dt, 2.0 * dt))
+
+
 # --------------------------------------------------------------------------------------------
 # Reaching the goal and running out of time
 

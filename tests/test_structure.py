@@ -263,3 +263,34 @@ def test_the_length_check_counts_nested_functions_and_spares_only_kernels(tmp_pa
         ("C.method", limit + 3, False),
         ("C.method.inner", limit + 1, False),
     }
+
+
+# -- kernel calls: arguments by name -----------------------------------------------------------
+
+
+def _parameters(kernel) -> tuple[str, ...]:
+    import inspect
+
+    return tuple(inspect.signature(kernel.py_func).parameters)
+
+
+def test_each_kernel_signature_matches_its_list_of_argument_names():
+    """The callers build these kernels' long positional calls from the lists: a list that drifts
+    from the signature would pass arrays of one type in each other's place without an error."""
+    from deconav.envs import lookahead, observe
+    from deconav.sim import kernels
+
+    assert _parameters(kernels._step_envs) == ("lo", "hi", *kernels.STEP_ARGS)
+    assert _parameters(kernels._reset_envs) == ("rows", "lo", "hi", *kernels.RESET_ARGS)
+    assert _parameters(observe.observe) == observe.OBSERVE_ARGS
+    assert _parameters(lookahead.action_survival) == lookahead.ACTION_SURVIVAL_ARGS
+    for names in (kernels.STEP_ARGS, kernels.RESET_ARGS):
+        assert len(set(names)) == len(names)
+
+
+def test_kernel_args_orders_by_name_and_names_what_is_missing():
+    from deconav.sim.kernels import kernel_args
+
+    assert kernel_args(("b", "a"), {"a": 1, "b": 2, "c": 3}) == (2, 1)
+    with pytest.raises(KeyError, match="dt"):
+        kernel_args(("a", "dt"), {"a": 1})

@@ -15,13 +15,22 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from deconav.envs.lookahead import action_survival
-from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
+from deconav.envs.lookahead import ACTION_SURVIVAL_ARGS, action_survival
+from deconav.envs.observe import (
+    COLLISION,
+    OBSERVE_ARGS,
+    RUNNING,
+    SUCCESS,
+    TIMEOUT,
+    observe,
+    step_rewards,
+)
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
+from deconav.sim.kernels import kernel_args
 
 __all__ = ["COLLISION", "RUNNING", "SUCCESS", "TIMEOUT", "EnvConfig", "NavCore", "env_config"]
 
@@ -233,12 +242,16 @@ class NavCore:
             dist, by_row = self.goal_distance_for_reward(rows), True
         else:
             dist, by_row = sim.goal_dist, False
-        observe(
-            rows, sim.ranges, sim.goal_dist, sim.heading_err, sim.vel, self.prev_cmd,
-            sim.clearance, dist, by_row, cfg.lidar_scale == "log", lid.range_min, lid.range_max,
-            self.goal_scale, self.v_max, self.w_max, r.shaping, r.c_progress, r.c_heading,
-            r.c_clearance, r.heading_deadband, r.clearance_window, frame, phi,
+        values = dict(
+            rows=rows, ranges=sim.ranges, goal_dist=sim.goal_dist, heading_err=sim.heading_err,
+            vel=sim.vel, prev_cmd=self.prev_cmd, clearance=sim.clearance, dist=dist,
+            dist_by_row=by_row, log_scale=cfg.lidar_scale == "log", range_min=lid.range_min,
+            range_max=lid.range_max, goal_scale=self.goal_scale, v_max=self.v_max,
+            w_max=self.w_max, shaping=r.shaping, c_progress=r.c_progress, c_heading=r.c_heading,
+            c_clearance=r.c_clearance, heading_deadband=r.heading_deadband,
+            clearance_window=r.clearance_window, frame=frame, phi=phi,
         )  # fmt: skip
+        observe(*kernel_args(OBSERVE_ARGS, values))
         if cfg.path_hint:
             frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
         if cfg.map_pose:
@@ -318,13 +331,16 @@ class NavCore:
         out = np.empty((len(rows), self.lookahead_values), dtype=np.float32)
         if seen is None:
             seen = self.tracked_discs(rows)[1]
-        action_survival(
-            rows, s.pose, s.vel, self.action_table, cfg.action_lookahead, cfg.lookahead_switch,
-            cfg.lookahead_turnback, cfg.lookahead_reflect, self.world.episode.dt, robot.v_max,
-            robot.w_max, s.dv_max, s.dw_max, s.clear_field, s.origin[0], s.origin[1], s.res,
-            1.0 / s.res, robot.collision_radius,
-            s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
+        values = dict(
+            rows=rows, pose=s.pose, vel=s.vel, actions=self.action_table,
+            horizon=cfg.action_lookahead, switch=cfg.lookahead_switch,
+            turnback=cfg.lookahead_turnback, reflect=cfg.lookahead_reflect,
+            dt=self.world.episode.dt, v_max=robot.v_max, w_max=robot.w_max, dv_max=s.dv_max,
+            dw_max=s.dw_max, clear=s.clear_field, ox=s.origin[0], oy=s.origin[1], res=s.res,
+            inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=s.disc_pos,
+            disc_vel=s.disc_vel, disc_radius=s.disc_radius, seen=seen, out=out,
         )  # fmt: skip
+        action_survival(*kernel_args(ACTION_SURVIVAL_ARGS, values))
         return out
 
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:

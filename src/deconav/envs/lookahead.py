@@ -189,3 +189,11 @@ def action_survival(
             out[k, a] = best / horizon
             if turnback:
                 out[k, n_act + a] = best_back / horizon
+
+
+#: The parameters of :func:`action_survival`, in order (see ``observe.OBSERVE_ARGS``).
+ACTION_SURVIVAL_ARGS = (
+    "rows", "pose", "vel", "actions", "horizon", "switch", "turnback", "reflect", "dt", "v_max",
+    "w_max", "dv_max", "dw_max", "clear", "ox", "oy", "res", "inv_res", "collision_radius",
+    "disc_pos", "disc_vel", "disc_radius", "seen", "out",
+)  # fmt: skip

@@ -51,6 +51,16 @@ def observe(
         phi[k, 2] = on * c_clearance * min(clearance[i], clearance_window)
 
 
+#: The parameters of :func:`observe`, in order; the caller builds its arguments by name from this
+#: list (:func:`deconav.sim.kernels.kernel_args`), and a test checks it against the signature.
+OBSERVE_ARGS = (
+    "rows", "ranges", "goal_dist", "heading_err", "vel", "prev_cmd", "clearance", "dist",
+    "dist_by_row", "log_scale", "range_min", "range_max", "goal_scale", "v_max", "w_max",
+    "shaping", "c_progress", "c_heading", "c_clearance", "heading_deadband", "clearance_window",
+    "frame", "phi",
+)  # fmt: skip
+
+
 @njit(cache=True)
 def step_rewards(
     collided, reached, truncated, phi, phi_next, gamma, terminal_potential_zero,

@@ -80,6 +80,18 @@ def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
     )
 
 
+# Kernel parameters that are attributes of a BatchSim under the same name.
+_KERNEL_ATTRIBUTES = (
+    "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear", "res", "dv_max", "dw_max",
+    "start_cands", "goal_cands", "disc_cands",
+    "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
+    "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_turn_std", "disc_speed_lo",
+    "disc_speed_hi", "disc_appear_lo", "disc_appear_hi",
+    "beam_cos", "beam_sin", "ranges", "clearance", "goal_dist", "heading_err",
+    "collided", "reached", "truncated",
+)  # fmt: skip
+
+
 class BatchSim:
     """``num_envs`` copies of ``world``, each with its own random stream.
 
@@ -231,26 +243,13 @@ class BatchSim:
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start new episodes where ``mask`` is True (everywhere if None)."""
-        w, lid, ep = self.world, self.world.lidar, self.world.episode
-        ox, oy = self.origin
         rows = self._every if mask is None else np.flatnonzero(mask)
         if len(rows) == 0:
             return
         # A few resets (the usual autoreset) are cheaper on this thread than on the pool.
         serial = len(rows) < 16 or self._serial
         reset = kernels.reset_kernel_serial if serial else kernels.reset_kernel
-        reset(1 if serial else _chunks(len(rows)), rows,
-            self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
-            self.start_cands, self.goal_cands, self.disc_cands,
-            ep.min_goal_distance, ep.spawn_clearance, ep.goal_tolerance, w.robot.collision_radius,
-            self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
-            self.disc_speed, self.disc_kind, self.disc_radius, self.disc_wp, self.disc_wp_count,
-            self.disc_speed_lo, self.disc_speed_hi, self.disc_appear_lo, self.disc_appear_hi,
-            self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
-            self.ranges, self.clearance, self.goal_dist, self.heading_err,
-            self.collided, self.reached, self.truncated,
-        )  # fmt: skip
+        reset(1 if serial else _chunks(len(rows)), rows, *self._kernel_args()[1])
 
     def step(self, cmd: np.ndarray) -> None:
         """Apply ``cmd[i] = (v, w)`` (m/s, rad/s; clipped to the robot's limits) for one period.
@@ -258,22 +257,46 @@ class BatchSim:
         Afterwards ``collided``, ``reached`` and ``truncated`` tell how each episode stands; the
         caller decides when to :meth:`reset`. Stepping a finished episode keeps simulating it.
         """
-        r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
-        ox, oy = self.origin
         step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
-        step(
-            1 if self._serial else _chunks(len(self.pose)), np.ascontiguousarray(cmd, dtype=np.float64),
-            self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
-            self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
-            r.v_max, r.w_max, self.dv_max, self.dw_max, ep.dt, r.collision_radius, ep.goal_tolerance,
-            ep.max_steps,
-            self.disc_pos, self.disc_vel, self.disc_wp_idx, self.disc_active, self.disc_appear,
-            self.disc_speed, self.disc_kind, self.disc_radius, self.disc_wp, self.disc_wp_count,
-            self.disc_turn_std,
-            self.beam_cos, self.beam_sin, lid.range_min, lid.range_max, lid.noise_std, lid.dropout, self._work, self._act,
-            self.ranges, self.clearance, self.goal_dist, self.heading_err,
-            self.collided, self.reached, self.truncated,
+        chunks = 1 if self._serial else _chunks(len(self.pose))
+        step(chunks, np.ascontiguousarray(cmd, dtype=np.float64), *self._kernel_args()[0])
+
+    # -- kernel arguments ----------------------------------------------------------------------
+
+    def __setattr__(self, name: str, value) -> None:
+        # Rebinding an attribute (not writing into an array) must reach the next kernel call.
+        self.__dict__.pop("_kernel_arg_tuples", None)
+        object.__setattr__(self, name, value)
+
+    def _kernel_args(self) -> tuple[tuple, tuple]:
+        """The step kernel's arguments after ``cmd`` and the reset kernel's after ``rows``
+        (:data:`kernels.STEP_ARGS`, :data:`kernels.RESET_ARGS`), built by name once and kept
+        until an attribute is rebound. The world's settings are read then: change them before
+        building the simulator, not after."""
+        args = self.__dict__.get("_kernel_arg_tuples")
+        if args is None:
+            values = self._kernel_values()
+            step = kernels.kernel_args(kernels.STEP_ARGS[1:], values)  # cmd comes per call
+            args = step, kernels.kernel_args(kernels.RESET_ARGS, values)
+            self.__dict__["_kernel_arg_tuples"] = args
+        return args
+
+    def _kernel_values(self) -> dict[str, object]:
+        """Every value the step and reset kernels read, under its parameter name."""
+        r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
+        values = {name: getattr(self, name) for name in _KERNEL_ATTRIBUTES}
+        tile_edges, tile_split, tile_start, tile_geom = self._edge_args
+        values.update(
+            clear=self.clear_field, march=self.march_field, tile_edges=tile_edges,
+            tile_split=tile_split, tile_start=tile_start, tile_geom=tile_geom,
+            ox=self.origin[0], oy=self.origin[1], inv_res=1.0 / self.res,
+            v_max=r.v_max, w_max=r.w_max, collision_radius=r.collision_radius, dt=ep.dt,
+            goal_tol=ep.goal_tolerance, max_steps=ep.max_steps,
+            min_goal_dist=ep.min_goal_distance, spawn_clearance=ep.spawn_clearance,
+            range_min=lid.range_min, range_max=lid.range_max, noise_std=lid.noise_std,
+            dropout=lid.dropout, work=self._work, act=self._act,
         )  # fmt: skip
+        return values
 
     @property
     def lidar_method(self) -> str:

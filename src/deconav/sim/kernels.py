@@ -632,6 +632,27 @@ def _step_envs(
         truncated[i] = (not collided[i]) and (not reached[i]) and steps[i] >= max_steps
 
 
+#: The parameters of :func:`_step_envs` after ``lo, hi``, in order: the drivers take them as
+#: ``*args``, and callers build the tuple by name with :func:`kernel_args` (a test checks this
+#: list against the signature: two arrays of one type swapped would compile silently).
+STEP_ARGS = (
+    "cmd", "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear",
+    "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "ox", "oy", "res",
+    "inv_res", "v_max", "w_max", "dv_max", "dw_max", "dt", "collision_radius", "goal_tol",
+    "max_steps",
+    "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
+    "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_turn_std",
+    "beam_cos", "beam_sin", "range_min", "range_max", "noise_std", "dropout", "work", "act",
+    "ranges", "clearance", "goal_dist", "heading_err", "collided", "reached", "truncated",
+)  # fmt: skip
+
+
+def kernel_args(names: tuple[str, ...], values: dict) -> tuple:
+    """``values[name]`` for each of ``names``, in order: a kernel's positional arguments matched
+    by name (a missing one raises ``KeyError`` naming it)."""
+    return tuple(values[name] for name in names)
+
+
 # The drivers below run a body over a batch, on numba's thread pool or on the calling thread.
 # Both exist because a parallel launch costs more than it saves for a few environments (4x at
 # N = 1), and switching the pool to one thread per call (set_num_threads) costs as much again.
@@ -769,6 +790,20 @@ def _reset_envs(
         collided[i] = False
         reached[i] = False
         truncated[i] = False
+
+
+#: The parameters of :func:`_reset_envs` after ``rows, lo, hi``, in order (see ``STEP_ARGS``).
+RESET_ARGS = (
+    "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear",
+    "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "ox", "oy", "res",
+    "inv_res", "start_cands", "goal_cands", "disc_cands", "min_goal_dist", "spawn_clearance",
+    "goal_tol", "collision_radius",
+    "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
+    "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_speed_lo", "disc_speed_hi",
+    "disc_appear_lo", "disc_appear_hi",
+    "beam_cos", "beam_sin", "range_min", "range_max", "noise_std", "dropout", "work", "act",
+    "ranges", "clearance", "goal_dist", "heading_err", "collided", "reached", "truncated",
+)  # fmt: skip
 
 
 @njit(cache=True, parallel=True)
