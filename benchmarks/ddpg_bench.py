@@ -3,10 +3,10 @@
     python benchmarks/ddpg_bench.py --steps 300000 --seeds 0 1 2 --jobs 2 \
         --out runs/ddpg-bench --summary benchmarks/results/ddpg/summary.json
 
-For every (scenario, seed): one `deconav train SCENARIO --algo ddpg` run in its own process (one
-torch and one numba thread, `--jobs` at a time; completed runs are reused), then
-`deconav eval SCENARIO RUN --episodes 200 --json` on the held-out suite (seed 0, not the episodes
-evaluated during training). Writes a JSON summary (per scenario per seed: success and its Wilson
+For every (scenario, seed): one `deconav train SCENARIO --algo ddpg` job of
+:mod:`deconav.evaluation.jobs` (its own process, one thread, `--jobs` at a time; a finished job is
+reused, an interrupted one resumes), then `deconav eval SCENARIO RUN --episodes 200 --json` on the
+held-out suite (seed 0, not the episodes evaluated during training). Writes a JSON summary (per scenario per seed: success and its Wilson
 95 % interval, collision / timeout rates, path-difference ratio, training wall clock, steps and
 steps/s; per scenario the median success over seeds) and prints a table.
 """
@@ -14,39 +14,43 @@ steps/s; per scenario the median success over seeds) and prints a table.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import os
-import subprocess
-import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from deconav.evaluation.curves import read_series
+from deconav.evaluation.jobs import Job, run_jobs
+
 SCENARIOS = ("env1-static", "env1-dynamic", "env2-static", "env2-dynamic")
-ENV = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
-def run_one(scenario: str, seed: int, steps: int, out: Path, extra: list[str], episodes: int):
+def jobs_of(scenario: str, seed: int, steps: int, out: Path, extra: list[str], episodes: int):
+    """The training job of one (scenario, seed) and the held-out evaluation of its model."""
     run = out / f"{scenario}-s{seed}"
-    if not ((run / "model.pt").is_file() and (run / "metrics.csv").is_file()):
-        cmd = [sys.executable, "-m", "deconav.cli", "train", scenario, "--algo", "ddpg",
-               "--steps", str(steps), "--seed", str(seed), "--out", str(run), "--quiet", *extra]  # fmt: skip
-        subprocess.run(cmd, check=True, env=ENV)
-    cmd = [sys.executable, "-m", "deconav.cli", "eval", scenario, str(run),
-           "--episodes", str(episodes), "--json"]  # fmt: skip
-    ev = json.loads(subprocess.run(cmd, check=True, env=ENV, capture_output=True, text=True).stdout)
-    with (run / "metrics.csv").open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    last = rows[-1]
+    argv = ("train", scenario, "--algo", "ddpg", "--steps", str(steps), "--seed", str(seed),
+            "--out", str(run), "--quiet", *extra)  # fmt: skip
+    train = Job(f"train/{scenario}/s{seed}", argv, str(run),
+                resume_argv=("train", "--resume", str(run), "--quiet"), cost=steps)  # fmt: skip
+    result = out / "evals" / f"{scenario}-s{seed}-{episodes}.json"
+    argv = ("eval", scenario, str(run), "--episodes", str(episodes), "--json")
+    evaluate = Job(f"eval/{scenario}/s{seed}", argv, str(result.with_suffix("")),
+                   stdout_to=str(result), cost=episodes)  # fmt: skip
+    return train, evaluate
+
+
+def summarise(scenario: str, seed: int, train: Job, evaluate: Job) -> dict:
+    run = Path(train.workdir)
+    ev = json.loads(Path(evaluate.stdout_to).read_text())
+    steps, wall = read_series(run, "wall_time")
+    speed = read_series(run, "steps_per_second")[1]
     return {
         "scenario": scenario,
         "seed": seed,
         "run": str(run),
-        "steps": int(last["global_step"]),
-        "wall_clock_s": round(float(last["wall_time"]), 1),
-        "steps_per_second": round(float(last["steps_per_second"]), 1),
+        "steps": int(read_series(run, "global_step")[1][-1]),
+        "wall_clock_s": round(float(wall[-1]), 1),
+        "steps_per_second": round(float(speed[-1]), 1),
         "success_rate": ev["success_rate"],
         "success_ci95": ev["success_ci95"],
         "collision_rate": ev["collision_rate"],
@@ -54,9 +58,7 @@ def run_one(scenario: str, seed: int, steps: int, out: Path, extra: list[str], e
         "path_ratio_mean": ev["path_ratio_mean"],
         "eval_episodes": ev["episodes"],
         "training_eval_success": [
-            [int(r["global_step"]), float(r["eval_success_rate"])]
-            for r in rows
-            if r["eval_success_rate"]
+            [int(s), float(v)] for s, v in zip(*read_series(run, "eval_success_rate"), strict=True)
         ],
     }
 
@@ -73,13 +75,12 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
     extra = [x for kv in args.set for x in ("--set", kv)]
-    jobs = [(sc, s) for sc in args.scenarios for s in args.seeds]
-    with ThreadPoolExecutor(args.jobs) as pool:
-        futures = [
-            pool.submit(run_one, sc, s, args.steps, args.out, extra, args.episodes)
-            for sc, s in jobs
-        ]
-        results = [f.result() for f in futures]
+    pairs = [(sc, s) for sc in args.scenarios for s in args.seeds]
+    jobs = {(sc, s): jobs_of(sc, s, args.steps, args.out, extra, args.episodes) for sc, s in pairs}
+    # Every model is trained before any is evaluated (the runner starts jobs side by side).
+    run_jobs([train for train, _ in jobs.values()], workers=args.jobs)
+    run_jobs([evaluate for _, evaluate in jobs.values()], workers=args.jobs)
+    results = [summarise(sc, s, *jobs[sc, s]) for sc, s in pairs]
     summary: dict = {
         "algo": "ddpg (stable-baselines3)",
         "steps_per_run": args.steps,

@@ -157,3 +157,20 @@ def test_cli_render_writes_gif_and_png(tmp_path, capsys):
     assert gif.ndim == 4 and gif.shape[0] > 5  # an animation, one frame per step
     assert iio.imread(tmp_path / "e.png").ndim == 3
     assert "success" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", ["eval", "render", "imitate"])
+def test_help_names_every_registered_controller(command, capsys, monkeypatch):
+    """The help reads the registry: a controller added there is listed without a second edit."""
+    import re
+
+    from deconav.evaluation import rollout
+
+    monkeypatch.setitem(rollout.CONTROLLERS, "zz-new-planner", rollout.CONTROLLERS["astar"])
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "-h"])
+    assert exit_.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps long help lines
+    text = re.sub(r"- ", "-", text)  # ... and may wrap at a hyphen
+    for name in rollout.CONTROLLERS:
+        assert name in text, name

@@ -21,6 +21,19 @@ import sys
 from deconav.errors import DecoNavError
 
 
+class _ControllerHelp(argparse.HelpFormatter):
+    """Help that names the registered controllers (``{controllers}``), read from the registry
+    only when help is shown: importing it loads the simulator, which a plain command need not."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = super()._get_help_string(action)
+        if text and "{controllers}" in text:
+            from deconav.evaluation.rollout import CONTROLLERS
+
+            text = text.replace("{controllers}", ", ".join(sorted(CONTROLLERS)))
+        return text
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from deconav.envs.scenario import builtin_names, load_scenario
 
@@ -262,12 +275,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", help="no progress output")
     t.set_defaults(func=_cmd_train)
 
-    im = sub.add_parser("imitate", help="DAgger: a PPO-family policy imitates a controller")
+    im = sub.add_parser(
+        "imitate",
+        help="DAgger: a PPO-family policy imitates a controller",
+        formatter_class=_ControllerHelp,
+    )
     im.add_argument(
         "scenario", nargs="?", help="scenario name or YAML path (with --resume: the run's)"
     )
     im.add_argument(
-        "--teacher", default="predictive", help="controller to imitate (default predictive)"
+        "--teacher", default="predictive", help="one of {controllers} (default predictive)"
     )
     im.add_argument(
         "--teacher-option", action="append", metavar="KEY=VALUE",
@@ -285,11 +302,15 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--resume", metavar="DIR", help="continue the run in DIR after its last round")
     im.set_defaults(func=_cmd_imitate)
 
-    e = sub.add_parser("eval", help="evaluate a controller on a seeded episode suite")
+    e = sub.add_parser(
+        "eval",
+        help="evaluate a controller on a seeded episode suite",
+        formatter_class=_ControllerHelp,
+    )
     e.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
     e.add_argument(
         "controller",
-        help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
+        help="run directory, model file, or one of {controllers}",
     )
     e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
     e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
@@ -305,11 +326,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_shield_arguments(e)
     e.set_defaults(func=_cmd_eval)
 
-    r = sub.add_parser("render", help="draw one episode of a controller to a GIF or PNG")
+    r = sub.add_parser(
+        "render",
+        help="draw one episode of a controller to a GIF or PNG",
+        formatter_class=_ControllerHelp,
+    )
     r.add_argument("scenario", help="built-in scenario name or scenario / map_server YAML path")
     r.add_argument(
         "controller",
-        help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
+        help="run directory, model file, or one of {controllers}",
     )
     r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
     r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")

@@ -21,3 +21,23 @@ class Controller(Protocol):
     def reset(self, info: dict[str, Any]) -> None: ...
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any: ...
+
+
+@runtime_checkable
+class PathPlanner(Protocol):
+    """Plans a path on the static map, for :class:`~deconav.planners.follower.PlannerController`.
+
+    ``plan(start_xy, goal_xy, detour_tolerance=None)`` returns waypoints ``(k, 2)`` or None. A
+    planner that keeps several safety margins takes a narrower one when it saves a detour of
+    more than the factor ``detour_tolerance`` (None: the planner's own; ``math.inf``: the widest
+    margin that has a path at all, what the stuck robot's recovery asks for).
+    """
+
+    name: str
+
+    def plan(
+        self,
+        start: tuple[float, float],
+        goal: tuple[float, float],
+        detour_tolerance: float | None = None,
+    ) -> np.ndarray | None: ...

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import NavCore
-from deconav.sim.kernels import clearance_many
 
 
 class PurePursuit:
@@ -145,11 +144,7 @@ class SafeTracker:
         """Distance to the nearest static obstacle or extra obstacle point, for points ``(..., 2)``,
         read from the simulator's own clearance field (so "safe" here is safe there). With
         ``times`` (arcs ``(n, len(times), 2)``), extra obstacles move on at their velocities."""
-        sim = self.core.sim
-        flat = np.ascontiguousarray(pts.reshape(-1, 2), dtype=np.float64)
-        d = clearance_many(
-            sim.clear_field, sim.origin[0], sim.origin[1], 1.0 / sim.res, flat[:, 0], flat[:, 1]
-        ).reshape(pts.shape[:-1])
+        d = self.core.sim.static_clearance(pts[..., 0], pts[..., 1])
         if len(self.obstacles):
             if times is None:
                 diff = pts[..., None, :] - self.obstacles
@@ -220,7 +215,7 @@ class PlannerController:
 
     Args:
         core: the env's NavCore (the planner reads its map and robot).
-        planner: has ``plan(start_xy, goal_xy) -> waypoints or None`` and ``name``.
+        planner: a :class:`~deconav.planners.base.PathPlanner`.
         lookahead: pure-pursuit look-ahead (m).
         stuck_steps: steps without 1 cm of motion before the recovery replan (more than a
             half turn on the spot takes).
@@ -256,10 +251,7 @@ class PlannerController:
 
     def _recover(self, pose: np.ndarray) -> None:
         start, goal = (pose[0], pose[1]), (self._goal[0], self._goal[1])
-        if hasattr(self.planner, "detour_tolerance"):
-            path = self.planner.plan(start, goal, detour_tolerance=math.inf)
-        else:
-            path = self.planner.plan(start, goal)
+        path = self.planner.plan(start, goal, detour_tolerance=math.inf)
         if path is not None:
             self.replans += 1
             self._set_path(path)

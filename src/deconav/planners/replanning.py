@@ -23,7 +23,6 @@ import numpy as np
 
 from deconav.envs.core import NavCore
 from deconav.planners.follower import PlannerController, to_action
-from deconav.sim.kernels import clearance_many
 
 
 class ReplanningController(PlannerController):
@@ -83,11 +82,7 @@ class ReplanningController(PlannerController):
         d = ranges[ret]
         bc, bs = self._cos[ret], self._sin[ret]
         pts = np.c_[x + d * (c * bc - s * bs), y + d * (s * bc + c * bs)]
-        sim = self.core.sim
-        static = clearance_many(
-            sim.clear_field, sim.origin[0], sim.origin[1], 1.0 / sim.res,
-            np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]),
-        )  # fmt: skip
+        static = self.core.sim.static_clearance(pts[:, 0], pts[:, 1])
         return pts[static > self.static_tolerance]
 
     def _path_blocked(self, pose: np.ndarray, obstacles: np.ndarray) -> bool:

@@ -23,7 +23,6 @@ import numpy as np
 
 from deconav.envs.core import NavCore
 from deconav.sim.geodesic import GeodesicField
-from deconav.sim.kernels import clearance_many
 
 CELL = 0.05
 """Poses closer than this (m) in x and y, and in the same heading bin, are merged."""
@@ -54,9 +53,7 @@ def _expand(xs, ys, ths, actions: np.ndarray, dt: float):
 def _collision_free(core: NavCore, x, y, discs_t, static_margin: float) -> np.ndarray:
     """Poses at least the collision distance from the map (plus ``static_margin``) and from
     the discs ``discs_t = (centres, radii)``."""
-    sim = core.sim
-    ox, oy = sim.origin
-    clear = clearance_many(sim.clear_field, ox, oy, 1.0 / sim.res, x, y) - static_margin
+    clear = core.sim.static_clearance(x, y) - static_margin
     for (cx, cy), r in zip(*discs_t, strict=True):
         clear = np.minimum(clear, np.hypot(x - cx, y - cy) - r)
     return clear >= core.world.robot.collision_radius

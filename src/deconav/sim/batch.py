@@ -298,6 +298,16 @@ class BatchSim:
         )  # fmt: skip
         return values
 
+    def static_clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Distance (m) from world points ``(x, y)`` (arrays of one shape) to the static map's
+        nearest obstacle, read from the field the collision check reads (so a point clear here
+        is clear to the simulator)."""
+        xs = np.ascontiguousarray(x, dtype=np.float64)
+        ys = np.ascontiguousarray(y, dtype=np.float64)
+        ox, oy = self.origin
+        d = kernels.clearance_many(self.clear_field, ox, oy, 1.0 / self.res, xs.ravel(), ys.ravel())
+        return d.reshape(xs.shape)
+
     @property
     def lidar_method(self) -> str:
         """``"edges"`` (exact tests against the map's boundary edges) or ``"march"`` (grid)."""
