@@ -247,10 +247,15 @@ def test_policy_controller_drives_single_env_like_batched_eval(tmp_path):
         assert result.path_length == pytest.approx(batched.path_length[k])
 
 
-def test_tensorboard_events_are_written(tmp_path):
+def test_tensorboard_events_are_written(tmp_path, tensorboard_scalars):
     out = tmp_path / "run"
     train("env1-static", tiny("ppo-s", steps=256, tensorboard=True), out, progress=False)
-    assert list((out / "tb").glob("events.out.tfevents.*"))
+    scalars = tensorboard_scalars(out / "tb")  # read back: an empty events file fails here
+    rows = read_metrics(out)
+    assert [step for step, _ in scalars["train/wall_time"]] == [int(r["global_step"]) for r in rows]
+    assert [v for _, v in scalars["train/wall_time"]] == pytest.approx(
+        [float(r["wall_time"]) for r in rows], rel=1e-5
+    )
 
 
 @pytest.mark.slow

@@ -52,11 +52,13 @@ def tiny_run(tmp_path_factory) -> Path:
     return out
 
 
-def test_cli_run_writes_the_same_outputs_as_ppo(tiny_run):
+def test_cli_run_writes_the_same_outputs_as_ppo(tiny_run, tensorboard_scalars):
     out = tiny_run
     for name in ("config.yaml", "metrics.csv", "model.pt", "best.pt", "checkpoint.pt"):
         assert (out / name).is_file(), name
-    assert list((out / "tb").glob("events.out.tfevents.*"))
+    scalars = tensorboard_scalars(out / "tb")  # read back: an empty events file fails here
+    logged = [int(r["global_step"]) for r in read_metrics(out)]
+    assert [step for step, _ in scalars["train/wall_time"]] == logged
     saved_cfg = (out / "config.yaml").read_text()
     assert "algo: ddpg" in saved_cfg and "num_envs: 4" in saved_cfg and "seed: 1" in saved_cfg
     rows = read_metrics(out)

@@ -532,3 +532,24 @@ def test_compiled_observation_and_reward_match_the_numpy_formulas(reward):
             np.testing.assert_allclose(core.phi[done], fresh[done], atol=1e-12)
             assert np.array_equal(core.obs[done][:, :f], core.obs[done][:, f:])  # both frames
     assert ended > 0  # resets were exercised
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import deconav\nassert 'deconav.envs' not in sys.modules  # registering is light\n"
+        "env = gym.make('deconav/env1-static-v0')",
+        "env = gym.make('deconav:deconav/env1-static-v0')  # Gymnasium imports the package",
+    ],
+)
+def test_gym_make_after_import_deconav_or_by_module_syntax(code):
+    """In a fresh interpreter: the ids exist after a plain ``import deconav``, and Gymnasium's
+    ``module:id`` syntax finds them without any import."""
+    import subprocess
+    import sys
+
+    head = "import sys\nimport gymnasium as gym\n"
+    tail = "\nobs, _ = env.reset(seed=0)\nprint(obs.shape)\n"
+    out = subprocess.run([sys.executable, "-c", head + code + tail], capture_output=True,
+                         text=True, check=True).stdout  # fmt: skip
+    assert out.strip() == "(30,)"

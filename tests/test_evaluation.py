@@ -55,23 +55,6 @@ def test_bootstrap_interval_agrees_with_scipy_and_with_theory():
     assert all(math.isnan(v) for v in bootstrap_mean_ci(np.array([])))
 
 
-SCRIPTED_ROOM = """
-name: scripted-room
-description: empty 4 m room, start near (-1, 0), goal near (1, 0)
-map:
-  resolution: 0.025
-  bounds: [-2.1, -2.1, 2.1, 2.1]
-  shapes:
-    - {type: rectangle, center: [0.0, 2.05], size: [4.2, 0.1]}
-    - {type: rectangle, center: [0.0, -2.05], size: [4.2, 0.1]}
-    - {type: rectangle, center: [2.05, 0.0], size: [0.1, 4.2]}
-    - {type: rectangle, center: [-2.05, 0.0], size: [0.1, 4.2]}
-episode:
-  start_regions: [[-1.05, -0.05, -0.95, 0.05]]
-  goal_regions: [[0.95, -0.05, 1.05, 0.05]]
-"""
-
-
 class TurnThenDrive:
     """Turns on the spot (at 1 rad/s) until facing the goal, then drives straight at full speed."""
 
@@ -93,10 +76,8 @@ class TurnThenDrive:
         return np.array([2 * v / self.v_max - 1.0, w / self.w_max], dtype=np.float32)
 
 
-def test_metrics_of_a_scripted_trajectory(tmp_path):
-    path = tmp_path / "room.yaml"
-    path.write_text(SCRIPTED_ROOM)
-    env = DecoNavEnv(str(path), action_type="continuous")
+def test_metrics_of_a_scripted_trajectory(room_yaml):
+    env = DecoNavEnv(room_yaml(resolution=0.025, region=0.05), action_type="continuous")
     robot = env.core.world.robot
     ctrl = TurnThenDrive(robot.v_max, robot.w_max)
     r = run_episode(env, ctrl, seed=5)

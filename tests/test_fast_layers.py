@@ -10,7 +10,6 @@ from torch import nn
 
 from deconav.agents.activations import FastTanh, fast_tanh
 from deconav.agents.config import PPOConfig
-from deconav.agents.cpu import keep_freed_memory
 from deconav.agents.networks import ActorCritic, HeadLinear, categorical_sample
 
 
@@ -89,9 +88,50 @@ def test_actor_critic_matches_a_torch_tanh_twin():
     assert torch.allclose(fast.values(obs)[0], twin.values(obs)[0], atol=1e-5)
 
 
-def test_keep_freed_memory_is_idempotent():
-    first = keep_freed_memory()
-    assert keep_freed_memory() == first
+_MALLOC_PROBE = """
+import ctypes, json
+from deconav.agents.cpu import keep_freed_memory
+
+libc = ctypes.CDLL(None)
+names = ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+         "fordblks", "keepcost")
+MallInfo2 = type("MallInfo2", (ctypes.Structure,), {"_fields_": [(n, ctypes.c_size_t) for n in names]})
+libc.mallinfo2.restype = MallInfo2
+libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+libc.free.argtypes = [ctypes.c_void_p]
+
+def mapped(size):  # whether glibc serves a block of this size by mmap (not from the heap)
+    before = libc.mallinfo2().hblks
+    block = libc.malloc(size)
+    fresh = libc.mallinfo2().hblks - before
+    libc.free(block)
+    return fresh == 1
+
+# Freeing the 8 MiB block raises glibc's adaptive threshold to 8 MiB, not to 16.
+out = {"control": mapped(8 << 20), "first": keep_freed_memory(), "after_first": mapped(16 << 20),
+       "second": keep_freed_memory(), "after_second": mapped(16 << 20)}
+print(json.dumps(out))
+"""
+
+
+def test_keep_freed_memory_takes_and_is_idempotent():
+    """In a fresh process (the setting is per process and cached): a 16 MiB block is mapped from
+    the kernel before the setting and served from the heap after it, and a second call keeps it.
+    glibc's ``mallinfo2`` counts the mapped blocks."""
+    import ctypes
+    import json
+    import subprocess
+    import sys
+
+    if not hasattr(ctypes.CDLL(None), "mallinfo2"):
+        pytest.skip("not glibc 2.33+: the setting is documented to do nothing")
+    out = subprocess.run(
+        [sys.executable, "-c", _MALLOC_PROBE], capture_output=True, text=True, check=True
+    ).stdout
+    probe = json.loads(out.splitlines()[-1])
+    assert probe["control"], "the probe cannot see a mapped block: the check would be void"
+    assert probe["first"] is True and probe["second"] is True
+    assert not probe["after_first"] and not probe["after_second"]
 
 
 def test_categorical_sample_frequencies_match_probabilities():

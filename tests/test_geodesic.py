@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from deconav.envs.core import NavCore
+from deconav.envs.core import SUCCESS, NavCore
 from deconav.sim.geodesic import GeodesicField
 from deconav.sim.grid import OccupancyGrid, rasterize
 
@@ -121,15 +121,15 @@ def test_optimal_length_bounds_every_episode():
     and successful paths are never much shorter than L* (fast marching runs slightly long)."""
     from deconav.evaluation.evaluate import evaluate
 
-    ev = evaluate("env2-static", "goal-seeker", episodes=12, seed=5)
+    ev = evaluate("env2-static", "astar", episodes=12, seed=5)  # succeeds: ratios to check
     e = ev.episodes
     straight = np.hypot(*(e.start[:, :2] - e.goal).T) - 0.25  # the goal tolerance
     assert (ev.optimal_length >= straight - 0.02).all()
     assert (ev.optimal_length > straight + 0.3).any()  # walls in the way
     ratio = ev.path_ratio()
+    assert len(ratio) == np.count_nonzero(e.outcome == SUCCESS) >= 10
     assert (ratio > -0.03).all()
-    s = ev.summary()
-    assert s["path_ratio_mean"] is None or s["path_ratio_mean"] == pytest.approx(ratio.mean())
+    assert ev.summary()["path_ratio_mean"] == pytest.approx(ratio.mean())
 
 
 def test_path_hint_points_along_the_shortest_path():

@@ -10,32 +10,14 @@ import pytest
 from deconav.envs import DecoNavEnv, RewardConfig, reward_config
 from deconav.errors import ConfigError
 
-ROOM = """
-name: reward-room
-map:
-  resolution: 0.02
-  bounds: [-2.1, -2.1, 2.1, 2.1]
-  shapes:
-    - {type: rectangle, center: [0.0, 2.05], size: [4.2, 0.1]}
-    - {type: rectangle, center: [0.0, -2.05], size: [4.2, 0.1]}
-    - {type: rectangle, center: [2.05, 0.0], size: [0.1, 4.2]}
-    - {type: rectangle, center: [-2.05, 0.0], size: [0.1, 4.2]}
-episode:
-  max_steps: {max_steps}
-  min_goal_distance: 1.0
-  start_regions: [[-1.02, -0.02, -0.98, 0.02]]
-  goal_regions: [[0.98, -0.02, 1.02, 0.02]]
-"""
-
 FORWARD, LEFT, RIGHT, STOP = 12, 4, 0, 2  # (0.22, 0), (0, 1.5), (0, -1.5), (0, 0)
 
 
 @pytest.fixture()
-def room(tmp_path):
+def room(room_yaml):
     def make(max_steps: int = 400, **kw):
-        path = tmp_path / "room.yaml"
-        path.write_text(ROOM.replace("{max_steps}", str(max_steps)))
-        return DecoNavEnv(str(path), **kw)
+        path = room_yaml(resolution=0.02, region=0.02, max_steps=max_steps, min_goal_distance=1.0)
+        return DecoNavEnv(path, **kw)
 
     return make
 

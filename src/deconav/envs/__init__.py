@@ -1,14 +1,13 @@
 """Gymnasium environments over the simulator: observations, actions, rewards, scenarios.
 
-Registered ids: ``deconav/<scenario>-v0`` for every built-in scenario, e.g.
+Registered ids (on ``import deconav``): ``deconav/<scenario>-v0`` for every built-in scenario, e.g.
 ``gymnasium.make("deconav/env1-static-v0")`` or
 ``gymnasium.make_vec("deconav/env2-dynamic-v0", num_envs=64, vectorization_mode="vector_entry_point")``.
 """
 
 from __future__ import annotations
 
-import gymnasium as gym
-
+from deconav import register_envs  # re-exported: registered on `import deconav`
 from deconav.envs.core import COLLISION, RUNNING, SUCCESS, TIMEOUT, EnvConfig, NavCore
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.reward import RewardConfig, reward_config
@@ -31,20 +30,3 @@ __all__ = [
     "register_envs",
     "reward_config",
 ]
-
-
-def register_envs() -> None:
-    """Register ``deconav/<scenario>-v0`` for every built-in scenario (idempotent)."""
-    for name in builtin_names():
-        env_id = f"deconav/{name}-v0"
-        if env_id in gym.registry:
-            continue
-        gym.register(
-            id=env_id,
-            entry_point="deconav.envs.nav_env:DecoNavEnv",
-            vector_entry_point="deconav.envs.vector_env:DecoNavVectorEnv",
-            kwargs={"scenario": name},
-        )
-
-
-register_envs()
