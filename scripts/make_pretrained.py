@@ -27,7 +27,7 @@ STEPS = {"env1-static": 600_000, "env1-dynamic": 1_500_000, "env2-static": 3_000
          "env2-dynamic": 1_500_000}  # fmt: skip
 DDPG_STEPS = 150_000
 # env2: the geodesic path hint, a constant learning rate and a smaller entropy bonus (what took
-# PPO-SCA to 99.5 %, docs/benchmarks.md).
+# PPO-SCA to 99.5 %, docs/benchmarks-archive.md).
 OVERRIDES = {"env2-static": ("path_hint=true", "anneal_lr=false", "ent_coef=0.003"),
              "env2-dynamic": ("path_hint=true", "anneal_lr=false", "ent_coef=0.003")}  # fmt: skip
 EPISODES = 1000

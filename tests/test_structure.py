@@ -8,6 +8,7 @@ import that happens to be already loaded cannot mask an edge.
 from __future__ import annotations
 
 import ast
+import re
 import textwrap
 from pathlib import Path
 
@@ -294,3 +295,29 @@ def test_kernel_args_orders_by_name_and_names_what_is_missing():
     assert kernel_args(("b", "a"), {"a": 1, "b": 2, "c": 3}) == (2, 1)
     with pytest.raises(KeyError, match="dt"):
         kernel_args(("a", "dt"), {"a": 1})
+
+
+# -- docs ----------------------------------------------------------------------------------------
+
+ROOT = SRC.parent
+
+
+def _quoted_results(text: str) -> set[str]:
+    """Measured quantities in prose: a number or range with a unit (%, x, M, s) or a number
+    of five or more digits, whitespace normalised."""
+    text = " ".join(text.split())
+    pattern = r"\d[\d,.]*(?:-\d[\d,.]*)?(?: ?%| M\b| s\b|x\b)|\d{1,3}(?:,\d{3})+"
+    return set(re.findall(pattern, text))
+
+
+def test_every_result_the_readme_quotes_is_on_the_benchmarks_page():
+    readme = (ROOT / "README.md").read_text()
+    results = readme[readme.index("## Models and results") : readme.index("## Layout")]
+    page = " ".join((ROOT / "docs" / "benchmarks.md").read_text().split()).replace("**", "")
+    quoted = _quoted_results(results)
+    assert len(quoted) >= 10  # the section still quotes what it is about
+    assert sorted(q for q in quoted if q not in page) == []
+
+
+def test_the_benchmarks_page_stays_a_page():
+    assert len((ROOT / "docs" / "benchmarks.md").read_text().splitlines()) < 300

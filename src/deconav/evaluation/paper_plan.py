@@ -30,7 +30,7 @@ SHIPPED = {
     "env2-dynamic": ("ppo-sca-lookahead",),
 }
 """Beyond the paper: shipped models of the dynamic scenes whose observation adds obstacle tracks
-and the action lookahead (docs/benchmarks.md). They are evaluated beside the paper's methods,
+and the action lookahead (docs/benchmarks-archive.md). They are evaluated beside the paper's methods,
 not retrained (20-75 min per seed); their ``info.json`` holds the commands that made them."""
 
 
@@ -77,7 +77,7 @@ class Profile:
 
 
 # On env2, every PPO variant gets the geodesic path hint, a constant learning rate and a smaller
-# entropy bonus: what took PPO-SCA to 99.5 % on env2-static (docs/benchmarks.md), and what the
+# entropy bonus: what took PPO-SCA to 99.5 % on env2-static (docs/benchmarks-archive.md), and what the
 # pretrained models use.
 _ENV2_BEST = ("path_hint=true", "anneal_lr=false", "ent_coef=0.003")
 

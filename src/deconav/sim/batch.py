@@ -55,7 +55,7 @@ def set_sim_threads(threads: int | None) -> int:
     With one thread, simulators built afterwards step on the calling thread. Jobs that run side
     by side should each take one: numba's OpenMP workers spin while they wait for work, and two
     2-thread training runs on 2 cores were 5.5x slower than two 1-thread ones
-    (docs/benchmarks.md). Simulators built before the call keep their drivers.
+    (docs/benchmarks-archive.md). Simulators built before the call keep their drivers.
     """
     limit = numba.config.NUMBA_NUM_THREADS
     n = limit if threads is None else int(threads)
