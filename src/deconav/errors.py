@@ -18,6 +18,7 @@ class ConfigError(DecoNavError, ValueError):
     def __init__(self, source: str | Path | None, field: str | None, problem: str):
         self.source = str(source) if source is not None else None
         self.field = field
+        self.problem = problem
         where = self.source or "<config>"
         if field:
             where += f": {field}"

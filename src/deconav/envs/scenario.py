@@ -34,10 +34,19 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
+import numpy as np
 
+from deconav import yaml_io
 from deconav.errors import ConfigError, DecoNavError
-from deconav.sim.grid import OccupancyGrid, _yaml_problem, load_map_server, rasterize
+from deconav.sim.grid import OccupancyGrid, load_map_server, rasterize
+from deconav.sim.limits import (
+    MAX_BEAMS,
+    MAX_DISCS,
+    MAX_EPISODE_STEPS,
+    MAX_WAYPOINTS,
+    check_at_most,
+)
+from deconav.sim.placement import placement
 from deconav.sim.world import MOTIONS, DiscSpec, EpisodeSpec, LidarSpec, RobotSpec, WorldSpec
 
 _SECTIONS = {
@@ -83,6 +92,8 @@ def resolve(name_or_path: str | Path) -> Path:
     path = Path(text).expanduser()
     if path.is_file():
         return path
+    if path.is_dir():
+        raise DecoNavError(f"{text}: is a directory; give a scenario YAML file or a built-in name")
     if text.endswith((".yaml", ".yml")) or "/" in text:
         raise DecoNavError(f"{text}: scenario file not found")
     raise DecoNavError(
@@ -92,17 +103,7 @@ def resolve(name_or_path: str | Path) -> Path:
 
 
 def _read_yaml(path: Path) -> dict:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise DecoNavError(f"{path}: file not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, None, f"not valid YAML ({_yaml_problem(exc)})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(path, None, f"cannot read: {exc}") from None
-    if not isinstance(data, dict):
-        raise ConfigError(path, None, "expected a mapping of scenario sections")
-    return data
+    return yaml_io.read_mapping(path, "scenario file", empty_ok=False)
 
 
 def _merge(base: dict, over: dict) -> dict:
@@ -131,9 +132,15 @@ def _load_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     # Paths inside the file are relative to it; make them absolute before merging.
     m = data.get("map")
     if isinstance(m, dict) and "map_server" in m:
-        m["map_server"] = str((path.parent / str(m["map_server"])).resolve())
+        if not isinstance(m["map_server"], str) or not m["map_server"]:
+            raise ConfigError(
+                path, "map.map_server", f"expected a file name, got {m['map_server']!r}"
+            )
+        m["map_server"] = str((path.parent / m["map_server"]).resolve())
     if "extends" in data:
         parent = data.pop("extends")
+        if not isinstance(parent, str) or not parent:
+            raise ConfigError(path, "extends", f"expected a scenario name or path, got {parent!r}")
         parent_path = (
             resolve(parent)
             if (builtin_dir() / f"{parent}.yaml").is_file()
@@ -220,9 +227,15 @@ def _grid(spec: Any, source: Path) -> OccupancyGrid:
             source, "map", "missing; give resolution, bounds and shapes, or map_server"
         )
     if "map_server" in spec:
+        beside = sorted(set(spec) - {"map_server"})
+        if beside:
+            raise ConfigError(
+                source, f"map.{beside[0]}", "unknown beside map_server (the map_server file "
+                "sets resolution and origin)",
+            )  # fmt: skip
         return load_map_server(spec["map_server"])
     res = spec.get("resolution")
-    if isinstance(res, bool) or not isinstance(res, (int, float)) or not res > 0:
+    if isinstance(res, bool) or not isinstance(res, (int, float)) or not 0 < res < math.inf:
         raise ConfigError(source, "map.resolution", f"expected a positive number, got {res!r}")
     bounds = _number_list(spec.get("bounds"), 4, source, "map.bounds")
     if bounds[2] <= bounds[0] or bounds[3] <= bounds[1]:
@@ -254,14 +267,22 @@ def _discs(items: Any, source: Path) -> list[DiscSpec]:
         if not 0 <= lo <= hi:
             raise ConfigError(source, f"{where}.speed", "need 0 <= low <= high")
         d.speed = (lo, hi)
-        if not d.radius > 0:
-            raise ConfigError(source, f"{where}.radius", "must be positive")
+        if not 0 < d.radius < math.inf:
+            raise ConfigError(
+                source, f"{where}.radius", f"must be a positive number, got {d.radius}"
+            )
+        if not 0 <= d.turn_std < math.inf:
+            raise ConfigError(
+                source, f"{where}.turn_std", f"must be a number >= 0, got {d.turn_std}"
+            )
         if d.count < 1:
             raise ConfigError(source, f"{where}.count", "must be at least 1")
+        check_at_most(d.count, MAX_DISCS, source, f"{where}.count", "discs")
         if d.motion == "patrol":
             pts = d.waypoints
             if not isinstance(pts, list) or len(pts) < 2:
                 raise ConfigError(source, f"{where}.waypoints", "a patrol needs 2 or more points")
+            check_at_most(len(pts), MAX_WAYPOINTS, source, f"{where}.waypoints", "waypoints")
             d.waypoints = [
                 tuple(_number_list(p, 2, source, f"{where}.waypoints[{j}]"))  # type: ignore[misc]
                 for j, p in enumerate(pts)
@@ -276,10 +297,13 @@ def _discs(items: Any, source: Path) -> list[DiscSpec]:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load a built-in scenario by name, or a scenario / map_server YAML file by path."""
+    """Load a built-in scenario by name, or a scenario / map_server YAML file by path.
+
+    Every value is checked (types, ranges, the limits of :mod:`deconav.sim.limits`), and so is
+    the world as a whole (:func:`~deconav.sim.placement.placement`: clear, reachable starts and
+    goals far enough apart); a problem is a :class:`ConfigError` naming the file and field."""
     path = resolve(name_or_path)
     raw = _load_raw(path)
-    grid = _grid(raw.get("map"), path)
     robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
     lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
     ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
@@ -289,17 +313,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     starts = _regions(ep_raw.pop("start_regions", None), path, "episode.start_regions")
     goals = _regions(ep_raw.pop("goal_regions", None), path, "episode.goal_regions")
     episode = _fill(EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals)
-    _check_positive(path, "robot", robot, ("collision_radius", "v_max", "w_max", "accel_max",
-                                           "alpha_max"))  # fmt: skip
-    _check_positive(path, "lidar", lidar, ("beams", "range_max"))
-    _check_positive(path, "episode", episode, ("dt", "max_steps", "goal_tolerance"))
-    if not 0 <= lidar.range_min < lidar.range_max:
-        raise ConfigError(path, "lidar.range_min", "need 0 <= range_min < range_max")
-    if not (0 <= lidar.dropout <= 1 and lidar.noise_std >= 0):
-        raise ConfigError(path, "lidar.dropout", "need 0 <= dropout <= 1 and noise_std >= 0")
     discs = _discs(raw.get("moving_obstacles"), path)
+    _check_ranges(path, robot, lidar, episode, discs)
+    grid = _grid(raw.get("map"), path)  # after the cheap checks: rasterising takes a while
     _check_patrols(grid, discs, path)
     world = WorldSpec(grid, robot, lidar, episode, discs)
+    try:
+        placement(world)
+    except ConfigError as exc:
+        raise ConfigError(path, exc.field, exc.problem) from None
     name = raw.get("name", path.stem)
     return Scenario(
         name=str(name),
@@ -309,6 +331,157 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         source=str(path),
         raw=raw,
     )
+
+
+def _check_ranges(
+    path: Path, robot: RobotSpec, lidar: LidarSpec, episode: EpisodeSpec, discs: list[DiscSpec]
+) -> None:
+    """The ranges of the robot, lidar, episode and disc values (types are already checked)."""
+    finite = math.isfinite
+    checks = [
+        *(
+            (finite(getattr(robot, n)) and getattr(robot, n) > 0, f"robot.{n}", "a positive number")
+            for n in ("collision_radius", "v_max", "w_max")
+        ),
+        *(
+            (getattr(robot, n) > 0, f"robot.{n}", "positive (.inf for no limit)")
+            for n in ("accel_max", "alpha_max")
+        ),
+        (lidar.beams > 0, "lidar.beams", "at least 1"),
+        (finite(lidar.range_max) and lidar.range_max > 0, "lidar.range_max", "a positive number"),
+        (0 <= lidar.range_min < lidar.range_max, "lidar.range_min", "in [0, range_max)"),
+        (finite(lidar.noise_std) and lidar.noise_std >= 0, "lidar.noise_std", "a number >= 0"),
+        (0 <= lidar.dropout <= 1, "lidar.dropout", "in [0, 1]"),
+        (finite(episode.dt) and episode.dt > 0, "episode.dt", "a positive number"),
+        (episode.max_steps > 0, "episode.max_steps", "at least 1"),
+        (
+            finite(episode.goal_tolerance) and episode.goal_tolerance > 0,
+            "episode.goal_tolerance",
+            "a positive number",
+        ),
+        *(
+            (
+                finite(getattr(episode, n)) and getattr(episode, n) >= 0,
+                f"episode.{n}",
+                "a number >= 0",
+            )
+            for n in ("min_goal_distance", "spawn_clearance")
+        ),
+    ]
+    for ok, where, need in checks:
+        if not ok:
+            section, _, name = where.partition(".")
+            value = getattr({"robot": robot, "lidar": lidar, "episode": episode}[section], name)
+            raise ConfigError(path, where, f"must be {need}, got {value}")
+    check_at_most(lidar.beams, MAX_BEAMS, path, "lidar.beams", "beams")
+    check_at_most(episode.max_steps, MAX_EPISODE_STEPS, path, "episode.max_steps", "steps")
+    check_at_most(sum(d.count for d in discs), MAX_DISCS, path, "moving_obstacles", "discs")
+    # A step longer than the robot's (or a disc's) diameter can jump a wall unseen: collisions
+    # are checked where each step ends.
+    hop = robot.v_max * episode.dt
+    if hop > 2 * robot.collision_radius:
+        raise ConfigError(
+            path, "robot.v_max",
+            f"v_max * dt = {hop:.3g} m per step, more than the robot's diameter "
+            f"{2 * robot.collision_radius:.3g} m: it could pass through walls between steps",
+        )  # fmt: skip
+    for i, d in enumerate(discs):
+        if d.speed[1] * episode.dt > 2 * d.radius:
+            raise ConfigError(
+                path, f"moving_obstacles[{i}].speed",
+                f"speed * dt = {d.speed[1] * episode.dt:.3g} m per step, more than the disc's "
+                f"diameter {2 * d.radius:.3g} m: it could pass through walls between steps",
+            )  # fmt: skip
+
+
+def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> None:
+    """A patrol route must keep the whole disc off the static map (workers don't walk through
+    walls), checked every half cell along each leg."""
+    clear = grid.clearance
+    rows, cols = clear.shape
+    diagonal = math.hypot(grid.width, grid.height)
+    for i, d in enumerate(discs):
+        pts = d.waypoints if d.motion == "patrol" else []
+        for j in range(len(pts)):
+            (x0, y0), (x1, y1) = pts[j], pts[(j + 1) % len(pts)]
+            # A leg longer than the map leaves it: its first off-map sample is enough to say so.
+            length = min(math.hypot(x1 - x0, y1 - y0), 2 * diagonal)
+            n = max(2, int(length / (0.5 * grid.resolution)))
+            t = np.linspace(0.0, 1.0, n + 1)
+            x, y = x0 + (x1 - x0) * t, y0 + (y1 - y0) * t
+            r, c = grid.world_to_cell(x, y)
+            inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+            bad = ~inside
+            bad[inside] = clear[r[inside], c[inside]] < d.radius
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise ConfigError(
+                    source,
+                    f"moving_obstacles[{i}].waypoints[{j}]",
+                    f"the route from {pts[j]} to {pts[(j + 1) % len(pts)]} runs into the "
+                    f"static map or off it near ({x[k]:.2f}, {y[k]:.2f})",
+                )
+
+
+def _check_ranges(
+    path: Path, robot: RobotSpec, lidar: LidarSpec, episode: EpisodeSpec, discs: list[DiscSpec]
+) -> None:
+    """The ranges of the robot, lidar, episode and disc values (types are already checked)."""
+    finite = math.isfinite
+    checks = [
+        *(
+            (finite(getattr(robot, n)) and getattr(robot, n) > 0, f"robot.{n}", "a positive number")
+            for n in ("collision_radius", "v_max", "w_max")
+        ),
+        *(
+            (getattr(robot, n) > 0, f"robot.{n}", "positive (.inf for no limit)")
+            for n in ("accel_max", "alpha_max")
+        ),
+        (lidar.beams > 0, "lidar.beams", "at least 1"),
+        (finite(lidar.range_max) and lidar.range_max > 0, "lidar.range_max", "a positive number"),
+        (0 <= lidar.range_min < lidar.range_max, "lidar.range_min", "in [0, range_max)"),
+        (finite(lidar.noise_std) and lidar.noise_std >= 0, "lidar.noise_std", "a number >= 0"),
+        (0 <= lidar.dropout <= 1, "lidar.dropout", "in [0, 1]"),
+        (finite(episode.dt) and episode.dt > 0, "episode.dt", "a positive number"),
+        (episode.max_steps > 0, "episode.max_steps", "at least 1"),
+        (
+            finite(episode.goal_tolerance) and episode.goal_tolerance > 0,
+            "episode.goal_tolerance",
+            "a positive number",
+        ),
+        *(
+            (
+                finite(getattr(episode, n)) and getattr(episode, n) >= 0,
+                f"episode.{n}",
+                "a number >= 0",
+            )
+            for n in ("min_goal_distance", "spawn_clearance")
+        ),
+    ]
+    for ok, where, need in checks:
+        if not ok:
+            section, _, name = where.partition(".")
+            value = getattr({"robot": robot, "lidar": lidar, "episode": episode}[section], name)
+            raise ConfigError(path, where, f"must be {need}, got {value}")
+    check_at_most(lidar.beams, MAX_BEAMS, path, "lidar.beams", "beams")
+    check_at_most(episode.max_steps, MAX_EPISODE_STEPS, path, "episode.max_steps", "steps")
+    check_at_most(sum(d.count for d in discs), MAX_DISCS, path, "moving_obstacles", "discs")
+    # A step longer than the robot's (or a disc's) diameter can jump a wall unseen: collisions
+    # are checked where each step ends.
+    hop = robot.v_max * episode.dt
+    if hop > 2 * robot.collision_radius:
+        raise ConfigError(
+            path, "robot.v_max",
+            f"v_max * dt = {hop:.3g} m per step, more than the robot's diameter "
+            f"{2 * robot.collision_radius:.3g} m: it could pass through walls between steps",
+        )  # fmt: skip
+    for i, d in enumerate(discs):
+        if d.speed[1] * episode.dt > 2 * d.radius:
+            raise ConfigError(
+                path, f"moving_obstacles[{i}].speed",
+                f"speed * dt = {d.speed[1] * episode.dt:.3g} m per step, more than the disc's "
+                f"diameter {2 * d.radius:.3g} m: it could pass through walls between steps",
+            )  # fmt: skip
 
 
 def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> None:
@@ -333,9 +506,3 @@ def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> 
                         f"the route from {pts[j]} to {pts[(j + 1) % len(pts)]} runs into the "
                         f"static map near ({x:.2f}, {y:.2f})",
                     )
-
-
-def _check_positive(source: Path, section: str, obj: Any, names: tuple[str, ...]) -> None:
-    for n in names:
-        if not getattr(obj, n) > 0:
-            raise ConfigError(source, f"{section}.{n}", f"must be positive, got {getattr(obj, n)}")

@@ -16,12 +16,12 @@ from collections.abc import Sequence
 
 import numba
 import numpy as np
-from scipy import ndimage
 
 from deconav.errors import DecoNavError
 from deconav.sim import kernels
 from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
 from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
+from deconav.sim.placement import placement
 from deconav.sim.world import MOTIONS, WorldSpec
 
 LIDAR_METHODS = ("auto", "edges", "march")
@@ -149,40 +149,11 @@ class BatchSim:
     # -- setup ---------------------------------------------------------------------------------
 
     def _prepare_candidates(self) -> None:
-        """Cells where starts, goals and discs may be placed: the reachable free space."""
-        grid, world = self.world.grid, self.world
-        ep = world.episode
-        clear = grid.clearance
-        drivable = clear >= world.robot.collision_radius
-        labels, count = ndimage.label(drivable)
-        if count == 0:
-            raise DecoNavError("the map has no free space wide enough for the robot")
-        sizes = ndimage.sum_labels(drivable, labels, index=np.arange(1, count + 1))
-        reachable = labels == (1 + int(np.argmax(sizes)))
-        X, Y = grid.cell_centers()
-        self.reachable = reachable
-
-        def cells(regions, what: str) -> np.ndarray:
-            ok = reachable & (clear >= ep.spawn_clearance)
-            if regions:
-                inside = np.zeros_like(ok)
-                for x0, y0, x1, y1 in regions:
-                    inside |= (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
-                ok &= inside
-            if not ok.any():
-                raise DecoNavError(
-                    f"no {what} position is free, reachable and {ep.spawn_clearance} m from "
-                    "obstacles; enlarge the region or lower spawn_clearance"
-                )
-            return np.ascontiguousarray(np.c_[X[ok], Y[ok]])
-
-        self.start_cands = cells(ep.start_regions, "start")
-        self.goal_cands = cells(ep.goal_regions, "goal")
-        r_max = max((d.radius for d in world.discs), default=0.0)
-        disc_ok = reachable & (clear >= r_max + 0.5 * grid.resolution)
-        if not disc_ok.any():
-            disc_ok = reachable
-        self.disc_cands = np.ascontiguousarray(np.c_[X[disc_ok], Y[disc_ok]])
+        """Cells where starts, goals and discs may be placed: the reachable free space
+        (:func:`~deconav.sim.placement.placement`, which refuses impossible worlds)."""
+        p = placement(self.world)
+        self.reachable = p.reachable
+        self.start_cands, self.goal_cands, self.disc_cands = p.start, p.goal, p.disc
 
     def _prepare_discs(self) -> None:
         specs = [d for d in self.world.discs for _ in range(d.count)]

@@ -21,7 +21,9 @@ import numpy as np
 import yaml
 from scipy import ndimage
 
-from deconav.errors import ConfigError, DecoNavError
+from deconav.errors import ConfigError
+from deconav.sim.limits import MAX_IMAGE_PIXELS, MAX_MAP_CELLS, check_at_most
+from deconav.yaml_io import read_mapping
 
 
 @dataclass
@@ -144,21 +146,39 @@ def _vec(value: Any, n: int, source: str | None, name: str) -> np.ndarray:
     return arr
 
 
+def _finite(value: Any, source: str | None, name: str) -> float:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        return float(value)
+    raise ConfigError(source, name, f"expected a finite number, got {value!r}")
+
+
 def _positive(value: Any, source: str | None, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(source, name, f"expected a positive number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and value > 0):
         raise ConfigError(source, name, f"expected a positive number, got {value!r}")
-    return v
+    return float(value)
 
 
-def _inside_polygon(grid: OccupancyGrid, corners: np.ndarray) -> np.ndarray:
+def _inside_polygon(X: np.ndarray, Y: np.ndarray, corners: np.ndarray) -> np.ndarray:
     from matplotlib.path import Path as MplPath  # lazy: keeps `import deconav.sim` fast
 
-    X, Y = grid.cell_centers()
     return MplPath(corners).contains_points(np.c_[X.ravel(), Y.ravel()]).reshape(X.shape)
+
+
+def _window(
+    grid: OccupancyGrid, lo: np.ndarray, hi: np.ndarray
+) -> tuple[slice, slice, np.ndarray, np.ndarray]:
+    """The rows and columns of the cells whose centres may lie in the box ``lo..hi`` (x, y), and
+    those centres: a shape is tested on its own window, not on the whole map."""
+    rows, cols = grid.shape
+    o, r = np.asarray(grid.origin), grid.resolution
+    c0, r0 = np.clip(np.floor((lo - o) / r).astype(np.int64) - 1, 0, [cols, rows])
+    c1, r1 = np.clip(np.ceil((hi - o) / r).astype(np.int64) + 1, 0, [cols, rows])
+    # Cell centres exactly as cell_centers() computes them, so windows change no cell.
+    xs = grid.origin[0] + (np.arange(c0, c1) + 0.5) * r
+    ys = grid.origin[1] + (np.arange(r0, r1) + 0.5) * r
+    X, Y = np.meshgrid(xs, ys)
+    return slice(r0, r1), slice(c0, c1), X, Y
 
 
 def shape_mask(
@@ -175,9 +195,18 @@ def shape_mask(
 
     Thin shapes are widened to at least one cell so that a wall never has gaps.
     """
+    rows, cols, inside = _shape_window_mask(grid, shape, source, where)
+    mask = np.zeros(grid.shape, dtype=bool)
+    mask[rows, cols] = inside
+    return mask
+
+
+def _shape_window_mask(
+    grid: OccupancyGrid, shape: Mapping[str, Any], source: str | None, where: str
+) -> tuple[slice, slice, np.ndarray]:
+    """:func:`shape_mask` on the shape's window only: ``(rows, cols, mask of the window)``."""
     if not isinstance(shape, Mapping):
         raise ConfigError(source, where, f"expected a mapping with a 'type', got {shape!r}")
-    X, Y = grid.cell_centers()
     half_cell = 0.5 * grid.resolution
     kind = shape.get("type")
     if kind == "rectangle":
@@ -186,12 +215,15 @@ def shape_mask(
         if np.any(size <= 0):
             raise ConfigError(source, f"{where}.size", f"sides must be positive, got {list(size)}")
         size = np.maximum(size, grid.resolution)
-        angle = math.radians(float(shape.get("angle", 0.0)))
-        return _inside_polygon(grid, _rectangle_corners(center, size, angle))
+        angle = math.radians(_finite(shape.get("angle", 0.0), source, f"{where}.angle"))
+        corners = _rectangle_corners(center, size, angle)
+        rows, cols, X, Y = _window(grid, corners.min(0), corners.max(0))
+        return rows, cols, _inside_polygon(X, Y, corners)
     if kind == "circle":
         center = _vec(shape.get("center"), 2, source, f"{where}.center")
         radius = max(_positive(shape.get("radius"), source, f"{where}.radius"), half_cell)
-        return np.hypot(X - center[0], Y - center[1]) <= radius
+        rows, cols, X, Y = _window(grid, center - radius, center + radius)
+        return rows, cols, np.hypot(X - center[0], Y - center[1]) <= radius
     if kind == "polygon":
         pts = shape.get("points")
         try:
@@ -200,18 +232,45 @@ def shape_mask(
             poly = np.empty((0,))
         if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
             raise ConfigError(source, f"{where}.points", "expected at least 3 [x, y] points")
-        return _inside_polygon(grid, poly)
+        rows, cols, X, Y = _window(grid, poly.min(0), poly.max(0))
+        return rows, cols, _inside_polygon(X, Y, poly)
     if kind == "segment":
         a = _vec(shape.get("start"), 2, source, f"{where}.start")
         b = _vec(shape.get("end"), 2, source, f"{where}.end")
         thickness = _positive(shape.get("thickness", 0.1), source, f"{where}.thickness")
         # At least 0.75 cell half-width: a thin wall at any angle rasterises 4-connected.
-        return _segment_distance(X, Y, a, b) <= max(0.5 * thickness, 0.75 * grid.resolution)
+        half = max(0.5 * thickness, 0.75 * grid.resolution)
+        rows, cols, X, Y = _window(grid, np.minimum(a, b) - half, np.maximum(a, b) + half)
+        return rows, cols, _segment_distance(X, Y, a, b) <= half
     raise ConfigError(
         source,
         f"{where}.type",
         f"unknown shape {kind!r}; use rectangle, circle, polygon or segment",
     )
+
+
+def grid_shape(
+    bounds: tuple[float, float, float, float],
+    resolution: float,
+    source: str | Path | None = None,
+    where: str = "map",
+) -> tuple[int, int]:
+    """``(rows, cols)`` of a grid over ``bounds`` at ``resolution``, refused before anything is
+    allocated if it exceeds :data:`~deconav.sim.limits.MAX_MAP_CELLS` or is under 2 x 2."""
+    xmin, ymin, xmax, ymax = bounds
+    cols_f, rows_f = (xmax - xmin) / resolution, (ymax - ymin) / resolution
+    if not (math.isfinite(cols_f) and math.isfinite(rows_f)):
+        raise ConfigError(source, f"{where}.bounds", "bounds / resolution is not a finite size")
+    cols, rows = int(round(cols_f)), int(round(rows_f))
+    check_at_most(
+        rows * cols, MAX_MAP_CELLS, source, f"{where}.resolution",
+        f"cells ({rows:,} x {cols:,}; coarsen the resolution or shrink the bounds)",
+    )  # fmt: skip
+    if min(rows, cols) < 2:
+        raise ConfigError(
+            source, f"{where}.resolution", f"the map would be {rows} x {cols} cells, need 2 x 2"
+        )
+    return rows, cols
 
 
 def rasterize(
@@ -221,14 +280,17 @@ def rasterize(
     source: str | None = None,
     where: str = "map.shapes",
 ) -> OccupancyGrid:
-    """An occupancy grid covering ``bounds = (xmin, ymin, xmax, ymax)`` with ``shapes`` filled in."""
+    """An occupancy grid covering ``bounds = (xmin, ymin, xmax, ymax)`` with ``shapes`` filled in.
+
+    ``where`` names the shapes' field in messages (``map.shapes``); a grid over the limit of
+    :data:`~deconav.sim.limits.MAX_MAP_CELLS` is refused before it is allocated."""
     xmin, ymin, xmax, ymax = bounds
-    cols = int(round((xmax - xmin) / resolution))
-    rows = int(round((ymax - ymin) / resolution))
+    rows, cols = grid_shape(bounds, resolution, source, where.rpartition(".")[0] or "map")
     grid = OccupancyGrid(np.zeros((rows, cols), dtype=bool), resolution, (xmin, ymin))
     occ = grid.occupied.copy()
     for i, shape in enumerate(shapes):
-        occ |= shape_mask(grid, shape, source, f"{where}[{i}]")
+        r, c, inside = _shape_window_mask(grid, shape, source, f"{where}[{i}]")
+        occ[r, c] |= inside
     return OccupancyGrid(occ, resolution, (xmin, ymin))
 
 
@@ -236,24 +298,34 @@ def rasterize(
 # ROS map_server files
 
 
+MAP_SERVER_FIELDS = ("image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh",
+                     "mode")  # fmt: skip
+"""The fields of a ROS map_server YAML (any other is refused, as a likely typo)."""
+
+MAP_SERVER_MODES = ("trinary", "scale", "raw")
+
+
 def load_map_server(path: str | Path) -> OccupancyGrid:
     """Read a ROS map_server map: a YAML file naming a PGM/PNG image.
 
-    Honours ``resolution``, ``origin`` (yaw must be 0), ``negate``, ``occupied_thresh`` and
-    ``free_thresh``; unknown cells become occupied. Raises :class:`ConfigError` naming the file
-    and field for anything malformed.
+    Honours ``resolution``, ``origin`` (yaw must be 0), ``negate``, ``occupied_thresh``,
+    ``free_thresh`` and ``mode`` as ROS 1's map_server does: in ``trinary`` and ``scale`` mode a
+    pixel's occupancy is ``p = (255 - v) / 255`` (``v / 255`` with ``negate``), ``v`` the mean of
+    its colour channels; in ``raw`` mode ``p = v / 100`` (``v`` after ``negate``; values above
+    100 are unknown). Cells with ``p < free_thresh`` are free, all others occupied: unknown
+    space (and ``scale``'s partly occupied cells) is not driven into, and ``scale``'s
+    transparent pixels are unknown. Raises :class:`ConfigError` naming the file and field for
+    anything malformed, and for a map with no free cell.
     """
     path = Path(path)
-    try:
-        meta = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise DecoNavError(f"{path}: map file not found") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, None, f"not valid YAML ({_yaml_problem(exc)})") from None
-    if not isinstance(meta, Mapping):
-        raise ConfigError(path, None, "expected a map_server mapping with 'image' and 'resolution'")
+    meta = read_mapping(path, "map file", empty_ok=False)
+    unknown = sorted(set(map(str, meta)) - set(MAP_SERVER_FIELDS))
+    if unknown:
+        raise ConfigError(path, unknown[0], f"unknown field; known: {', '.join(MAP_SERVER_FIELDS)}")
     if "image" not in meta:
         raise ConfigError(path, "image", "missing; name the PGM/PNG file of the map")
+    if not isinstance(meta["image"], str) or not meta["image"]:
+        raise ConfigError(path, "image", f"expected a file name, got {meta['image']!r}")
     resolution = _positive(meta.get("resolution"), str(path), "resolution")
     origin = meta.get("origin", [0.0, 0.0, 0.0])
     if not isinstance(origin, list) or len(origin) not in (2, 3):
@@ -262,17 +334,32 @@ def load_map_server(path: str | Path) -> OccupancyGrid:
     if abs(yaw) > 1e-9:
         raise ConfigError(path, "origin", "rotated maps (yaw != 0) are not supported")
     negate = meta.get("negate", 0)
-    if negate not in (0, 1, True, False):
+    if negate not in (0, 1, True, False) or isinstance(negate, float):
         raise ConfigError(path, "negate", f"expected 0 or 1, got {negate!r}")
+    mode = meta.get("mode", "trinary")
+    if mode not in MAP_SERVER_MODES:
+        raise ConfigError(path, "mode", f"use one of {', '.join(MAP_SERVER_MODES)}, got {mode!r}")
     occ_t = _unit(meta.get("occupied_thresh", 0.65), path, "occupied_thresh")
     free_t = _unit(meta.get("free_thresh", 0.196), path, "free_thresh")
     if not 0 <= free_t <= occ_t <= 1:
         raise ConfigError(path, "free_thresh", "need 0 <= free_thresh <= occupied_thresh <= 1")
-    image_path = (path.parent / str(meta["image"])).resolve()
-    pixels = _read_gray(image_path, path)
-    p = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
-    occupied = ~(p < free_t)  # occupied or unknown
-    return OccupancyGrid(np.flipud(occupied), resolution, (float(ox), float(oy)))
+    image_path = (path.parent / meta["image"]).resolve()
+    value, alpha = _read_gray(image_path, path)
+    if negate:
+        value = 255.0 - value
+    # raw: the value is the occupancy in per cent; over 100 is not one (unknown).
+    p = np.where(value <= 100, value / 100.0, 1.0) if mode == "raw" else (255.0 - value) / 255.0
+    free = p < free_t
+    if mode == "scale" and alpha is not None:
+        free &= alpha > 0  # transparent: unknown
+    if not free.any():
+        because = "; negate: 1 reads white as occupied" if negate else ""
+        raise ConfigError(
+            path, "negate" if negate else "image",
+            f"no pixel of {image_path.name} is free (occupancy below free_thresh {free_t} in "
+            f"{mode} mode{because}): the map has no free space",
+        )  # fmt: skip
+    return OccupancyGrid(np.flipud(~free), resolution, (float(ox), float(oy)))
 
 
 def _unit(value: Any, path: Path, name: str) -> float:
@@ -297,23 +384,48 @@ def close_diagonal_gaps(occupied: np.ndarray) -> np.ndarray:
     return out
 
 
-def _read_gray(image_path: Path, yaml_path: Path) -> np.ndarray:
+def _read_gray(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """The mean of each pixel's colour channels (0..255, float64) and its alpha channel if any;
+    an image over :data:`~deconav.sim.limits.MAX_IMAGE_PIXELS` is refused from its header."""
     from PIL import Image, UnidentifiedImageError
+
+    def problem(text: str) -> ConfigError:
+        return ConfigError(yaml_path, "image", text)
 
     try:
         with Image.open(image_path) as img:
+            w, h = img.size
+            if w * h > MAX_IMAGE_PIXELS:
+                raise problem(
+                    f"image {image_path} has {w:,} x {h:,} = {w * h:,} pixels, more than the limit "
+                    f"of {MAX_IMAGE_PIXELS:,} (docs/limits.md)"
+                )
             img.load()
-            gray = np.asarray(img.convert("L"), dtype=np.float64)
+            colour = img.mode in ("RGB", "RGBA", "RGBX", "RGBa", "CMYK", "P", "PA")
+            alpha = "A" in img.getbands() or img.mode == "PA"
+            mode = ("RGB" if colour else "L") + ("A" if alpha else "")
+            pixels = np.asarray(img.convert(mode), dtype=np.float64)
+    except ConfigError:
+        raise
     except FileNotFoundError:
-        raise ConfigError(yaml_path, "image", f"image file {image_path} not found") from None
+        raise problem(f"image file {image_path} not found") from None
+    except IsADirectoryError:
+        raise problem(f"image {image_path} is a directory") from None
+    except Image.DecompressionBombError:
+        raise problem(
+            f"image {image_path} has more than the limit of {MAX_IMAGE_PIXELS:,} pixels (docs/limits.md)"
+        ) from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, EOFError) as exc:
         # Pillow reports corrupt headers and truncated data with any of these.
-        raise ConfigError(
-            yaml_path, "image", f"cannot read image {image_path}: {exc.__class__.__name__}: {exc}"
-        ) from None
-    if gray.ndim != 2 or min(gray.shape) < 2:
-        raise ConfigError(yaml_path, "image", f"image {image_path} is smaller than 2x2 pixels")
-    return gray
+        raise problem(f"cannot read image {image_path}: {exc.__class__.__name__}: {exc}") from None
+    if pixels.ndim == 2:
+        pixels = pixels[..., None]
+    if min(pixels.shape[:2]) < 2:
+        raise problem(f"image {image_path} is smaller than 2x2 pixels")
+    colours = pixels[..., :-1] if alpha else pixels
+    # As map_server: the plain mean of the colour channels (not Pillow's weighted luma).
+    value = colours[..., 0] if colours.shape[-1] == 1 else colours.mean(axis=-1)
+    return value, (pixels[..., -1] if alpha else None)
 
 
 def save_map_server(
@@ -336,11 +448,3 @@ def save_map_server(
     }
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path
-
-
-def _yaml_problem(exc: yaml.YAMLError) -> str:
-    mark = getattr(exc, "problem_mark", None)
-    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-    if mark is not None:
-        return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
-    return problem
