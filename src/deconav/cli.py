@@ -18,7 +18,16 @@ import argparse
 import os
 import sys
 
+from deconav.cli_args import (
+    MAX_EPISODES,
+    MAX_WORKERS,
+    count_arg,
+    output_dir_arg,
+    output_file_arg,
+    seed_arg,
+)
 from deconav.errors import DecoNavError
+from deconav.outputs import check_output
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -58,6 +67,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             overrides["total_steps"] = args.steps
         cfg = train_config(args.algo, args.config, overrides)
         out = args.out or f"runs/{_stem(args.scenario)}-{args.algo}-s{cfg.seed}"
+        check_output(out, directory=True)
         resume = False
     result = train(
         args.scenario, cfg, out, resume=resume, progress=not args.quiet,
@@ -102,6 +112,7 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
             workers=args.workers, epochs=args.epochs,
         )  # fmt: skip
         out = args.out or f"runs/{_stem(args.scenario)}-imitate-{args.teacher}-s{args.seed}"
+        check_output(out, directory=True)
     result = imitate(args.scenario, teacher, cfg, icfg, out, name, resume=bool(args.resume))
     print(
         f"{result.out}: {result.rounds_done} rounds, {result.samples:,} labelled states, best eval "
@@ -136,10 +147,11 @@ def _stem(scenario: str) -> str:
 def _shield_options(args: argparse.Namespace) -> dict | None:
     """``--shield`` / ``--shield-option``: None (no shield) or the shield's keyword arguments."""
     from deconav.agents.config import parse_overrides
+    from deconav.evaluation.rollout import check_shield_options
 
     if not args.shield and not args.shield_option:
         return None
-    return parse_overrides(args.shield_option)
+    return check_shield_options(parse_overrides(args.shield_option))
 
 
 def _shield_flags(args: argparse.Namespace) -> str:
@@ -216,9 +228,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     profile = "quick" if args.quick else args.profile
     if profile not in PROFILES:
         raise DecoNavError(f"--profile {profile}: unknown; use one of {', '.join(PROFILES)}")
-    if args.workers < 1:
-        raise DecoNavError(f"--workers {args.workers}: must be at least 1")
-    reproduce(profile, args.out or f"out/reproduce-{profile}", workers=args.workers)
+    out = args.out or f"out/reproduce-{profile}"
+    check_output(out, directory=True)
+    reproduce(profile, out, workers=args.workers)
     return 0
 
 
@@ -236,8 +248,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors on one line (``deconav train: error: argument --seed: ...``), status 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+_SEED = {"type": seed_arg, "metavar": "SEED"}
+_WORKERS = {"type": count_arg(MAX_WORKERS, "--workers"), "metavar": "N"}
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="deconav",
         description="Train and benchmark path planners for interior-decoration robots.",
     )
@@ -253,11 +276,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="built-in scenario name or scenario / map_server YAML path (with --resume: the run's)",
     )
     t.add_argument("--algo", default="ppo-s", help="ppo, ppo-s, ppo-sc, ppo-sa, ppo-sca or ddpg")
-    t.add_argument("--steps", type=int, help="environment steps (default: the config's)")
-    t.add_argument("--seed", type=int, help="run seed (default 0)")
+    t.add_argument(
+        "--steps",
+        type=count_arg(10**12, "--steps"),
+        help="environment steps (default: the config's)",
+    )
+    t.add_argument("--seed", **_SEED, help="run seed (default 0)")
     t.add_argument("--config", help="YAML file of hyperparameters (over the variant's)")
     t.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one field")
-    t.add_argument("--out", help="run directory (default runs/SCENARIO-ALGO-sSEED)")
+    t.add_argument(
+        "--out", type=output_dir_arg, help="run directory (default runs/SCENARIO-ALGO-sSEED)"
+    )
     t.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
     t.add_argument("--quiet", action="store_true", help="no progress output")
     t.set_defaults(func=_cmd_train)
@@ -276,12 +305,23 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--algo", default="ppo-sca", help="variant whose networks the student has")
     im.add_argument("--config", help="YAML file of the student's hyperparameters")
     im.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one field")
-    im.add_argument("--rounds", type=int, default=6, help="DAgger rounds (default 6)")
-    im.add_argument("--episodes", type=int, default=100, help="episodes per round (default 100)")
-    im.add_argument("--workers", type=int, default=2, help="collection processes (default 2)")
-    im.add_argument("--epochs", type=int, default=8, help="fit passes per round (default 8)")
-    im.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    im.add_argument("--out", help="run directory (default runs/SCENARIO-imitate-TEACHER-sSEED)")
+    im.add_argument(
+        "--rounds", type=count_arg(1000, "--rounds"), default=6, help="DAgger rounds (default 6)"
+    )
+    im.add_argument(
+        "--episodes", type=count_arg(MAX_EPISODES, "--episodes"), default=100,
+        help="episodes per round (default 100)",
+    )  # fmt: skip
+    im.add_argument("--workers", **_WORKERS, default=2, help="collection processes (default 2)")
+    im.add_argument(
+        "--epochs", type=count_arg(10_000, "--epochs"), default=8,
+        help="fit passes per round (default 8)",
+    )  # fmt: skip
+    im.add_argument("--seed", **_SEED, default=0, help="seed (default 0)")
+    im.add_argument(
+        "--out", type=output_dir_arg,
+        help="run directory (default runs/SCENARIO-imitate-TEACHER-sSEED)",
+    )  # fmt: skip
     im.add_argument("--resume", metavar="DIR", help="continue the run in DIR after its last round")
     im.set_defaults(func=_cmd_imitate)
 
@@ -291,13 +331,18 @@ def build_parser() -> argparse.ArgumentParser:
         "controller",
         help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
     )
-    e.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
-    e.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
+    e.add_argument(
+        "--episodes", type=count_arg(MAX_EPISODES, "--episodes"), default=1000,
+        help="episodes (default 1000)",
+    )  # fmt: skip
+    e.add_argument("--seed", **_SEED, default=0, help="suite seed: episode k has seed S + k")
     e.add_argument("--json", action="store_true", help="print one JSON object")
-    e.add_argument("--report", metavar="FILE.md", help="also write a Markdown report")
+    e.add_argument(
+        "--report", type=output_file_arg(), metavar="FILE.md", help="also write a Markdown report"
+    )
     e.add_argument(
         "--workers",
-        type=int,
+        **_WORKERS,
         default=1,
         help="processes for planners and shielded policies, which step one env at a time "
         "(same results; default 1)",
@@ -311,16 +356,21 @@ def build_parser() -> argparse.ArgumentParser:
         "controller",
         help="run directory, model file, or goal-seeker, astar, astar-replan, predictive, rrt, rrt-connect, rrt-star",
     )
-    r.add_argument("--out", required=True, help="output file, .gif (animation) or .png")
-    r.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    r.add_argument(
+        "--out", required=True, type=output_file_arg(".gif", ".png"),
+        help="output file, .gif (animation) or .png",
+    )  # fmt: skip
+    r.add_argument("--seed", **_SEED, default=0, help="episode seed (default 0)")
     _add_shield_arguments(r)
     r.set_defaults(func=_cmd_render)
 
     rp = sub.add_parser("reproduce", help="the paper's experiments: train, evaluate, report")
     rp.add_argument("--quick", action="store_true", help="the quick profile (under 15 minutes)")
     rp.add_argument("--profile", default="full", help="full (default), quick or smoke (CI)")
-    rp.add_argument("--out", help="output directory (default out/reproduce-PROFILE)")
-    rp.add_argument("--workers", type=int, default=2, help="parallel jobs (default 2)")
+    rp.add_argument(
+        "--out", type=output_dir_arg, help="output directory (default out/reproduce-PROFILE)"
+    )
+    rp.add_argument("--workers", **_WORKERS, default=2, help="parallel jobs (default 2)")
     rp.set_defaults(func=_cmd_reproduce)
 
     b = sub.add_parser("bench", help="measure speed")
@@ -336,7 +386,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a usage error (printed on one line) or --help
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
     except DecoNavError as exc:
@@ -345,6 +398,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("deconav: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print(
+            "deconav: error: out of memory; use a smaller map, fewer beams, discs or "
+            "environments (docs/limits.md)",
+            file=sys.stderr,
+        )
+        return 2
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0

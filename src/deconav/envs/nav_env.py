@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from deconav.envs.actions import checked_actions
 from deconav.envs.core import NavCore
 from deconav.envs.scenario import Scenario
 
@@ -27,7 +28,8 @@ class DecoNavEnv(gym.Env):
     **Action**: ``Discrete(15)`` by default, index = i_v * 5 + i_w over v in {0, 0.11, 0.22} m/s
     and w in {-1.5, -0.75, 0, 0.75, 1.5} rad/s; or with ``action_type="continuous"`` a
     ``Box(-1, 1, (2,))`` mapped to v = (a0 + 1) / 2 * v_max and w = a1 * w_max. Continuous
-    actions outside [-1, 1] are clipped; NaN actions raise ``ValueError``.
+    actions outside [-1, 1] are clipped; NaN actions, non-integral discrete ones (3.7) and
+    wrong shapes raise ``ValueError``.
 
     **Reward**: eq. 10 of the paper (+60 goal, -30 collision, -0.15 per step) plus the
     potential-based shaping of eq. 11-14 (see :mod:`deconav.envs.reward`); ``info`` carries each
@@ -87,7 +89,12 @@ class DecoNavEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step(), and again after an episode ends")
-        out = self.core.step(np.asarray(action)[None])  # a batch of one
+        discrete = self.core.action_table is not None
+        a = np.asarray(action)
+        if discrete and a.shape == (1,):  # tolerate a one-element array for a scalar index
+            a = a.reshape(())
+        a = checked_actions(a, discrete, () if discrete else (2,))
+        out = self.core.step(a[None])  # a batch of one
         terminated = bool(out["terminated"][0])
         truncated = bool(out["truncated"][0])
         self._needs_reset = terminated or truncated

@@ -8,6 +8,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from deconav.envs.actions import checked_actions
 from deconav.envs.core import NavCore
 from deconav.envs.scenario import Scenario
 
@@ -67,7 +68,9 @@ class DecoNavVectorEnv(VectorEnv):
         if not self._started:
             raise RuntimeError("call reset() before step()")
         core = self.core
-        out = core.step(actions)
+        discrete = core.action_table is not None
+        shape = (self.num_envs,) if discrete else (self.num_envs, 2)
+        out = core.step(checked_actions(actions, discrete, shape))
         done = out["terminated"] | out["truncated"]
         info: dict[str, Any] = {
             k: out[k]

@@ -22,7 +22,9 @@ from deconav.envs.scenario import load_scenario
 from deconav.errors import DecoNavError
 from deconav.evaluation.rollout import (
     OUTCOME_CODES,
+    check_controller,
     controller_env_options,
+    load_checked_policy,
     make_controller,
     run_episode,
 )
@@ -111,6 +113,9 @@ def evaluate(
     """
     if workers < 1:
         raise DecoNavError(f"workers {workers}: must be at least 1")
+    if episodes < 1:
+        raise DecoNavError(f"episodes {episodes}: must be at least 1")
+    check_controller(controller)
     seeds = range(seed, seed + episodes)
     t0 = time.perf_counter()
     extra = None
@@ -120,9 +125,7 @@ def evaluate(
             extra = {"shield_override_rate": overrides / max(steps, 1)}
             controller = f"{controller} (shielded)"
     else:
-        from deconav.agents.policy import load_policy  # torch: only when a policy runs
-
-        policy = load_policy(controller)
+        policy = load_checked_policy(controller)
         opts = policy.env_options()
         policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)

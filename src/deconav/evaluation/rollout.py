@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from deconav.agents.files import is_model
+from deconav.agents.files import check_model_file, is_model, looks_like_path, missing_model_problem
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.errors import DecoNavError
@@ -57,8 +57,53 @@ CONTROLLERS = {
 }
 
 
-SHIELD_OPTIONS = ("horizon", "beam", "growth", "margin")
-"""Keyword arguments of :class:`ShieldedController` that ``--shield-option`` may set."""
+SHIELD_OPTIONS = {"horizon": (int, 1, 1000), "beam": (int, 1, 100_000),
+                  "growth": (float, 0.0, 10.0), "margin": (float, 0.0, 10.0)}  # fmt: skip
+"""Keyword arguments of :class:`ShieldedController` that ``--shield-option`` may set, with
+their type and range (the upper ends keep a search within minutes per episode)."""
+
+
+def check_shield_options(options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` if every one is a known shield option of the right type and range, else a
+    :class:`DecoNavError` naming it."""
+    for key, value in options.items():
+        if key not in SHIELD_OPTIONS:
+            raise DecoNavError(f"--shield-option {key}: unknown; use {', '.join(SHIELD_OPTIONS)}")
+        kind, lo, hi = SHIELD_OPTIONS[key]
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not number or (kind is int and value != int(value)) or not lo <= value <= hi:
+            what = "a whole number" if kind is int else "a number"
+            raise DecoNavError(
+                f"--shield-option {key}={value!r}: expected {what} from {lo} to {hi:,}"
+            )
+        options[key] = kind(value)
+    return options
+
+
+def check_controller(name: str) -> None:
+    """Refuse, before any work, a controller that is neither a usable model file or run
+    directory nor a controller's name."""
+    if is_model(name):
+        check_model_file(name)
+    elif name not in CONTROLLERS:
+        raise DecoNavError(_unknown_controller(name))
+
+
+def _unknown_controller(name: str) -> str:
+    if looks_like_path(name):
+        return missing_model_problem(name)
+    return (
+        f"{name}: unknown controller; use a run directory, a model file, or one of: "
+        f"{', '.join(sorted(CONTROLLERS))}"
+    )
+
+
+def load_checked_policy(name: str):
+    """The policy of a model file or run directory, after :func:`check_model_file`."""
+    from deconav.agents.policy import load_policy  # torch: only when a policy drives
+
+    check_model_file(name)
+    return load_policy(name)
 
 
 def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = None) -> Controller:
@@ -68,17 +113,11 @@ def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = 
     policy in a :class:`ShieldedController`; None leaves it alone.
     """
     if is_model(name):
-        from deconav.agents.policy import load_policy  # torch: only when a policy drives
-
-        policy = load_policy(name)
+        policy = load_checked_policy(name)
         policy.check_env(env.observation_space.shape[0], str(name))
         if shield is None:
             return policy
-        unknown = sorted(set(shield) - set(SHIELD_OPTIONS))
-        if unknown:
-            raise DecoNavError(
-                f"--shield-option {unknown[0]}: unknown; use {', '.join(SHIELD_OPTIONS)}"
-            )
+        check_shield_options(shield)
         if not hasattr(policy, "action_scores") or env.core.action_table is None:
             raise DecoNavError(f"{name}: --shield needs a policy with discrete actions")
         return ShieldedController(env.core, policy, **shield)
@@ -86,19 +125,14 @@ def make_controller(name: str, env: DecoNavEnv, shield: dict[str, Any] | None = 
         raise DecoNavError(f"{name}: --shield wraps a trained policy, not a planner")
     if name in CONTROLLERS:
         return CONTROLLERS[name](env.core)
-    raise DecoNavError(
-        f"{name}: unknown controller; use a run directory, a model file, or one of: "
-        f"{', '.join(sorted(CONTROLLERS))}"
-    )
+    raise DecoNavError(_unknown_controller(name))
 
 
 def controller_env_options(name: str) -> dict[str, Any]:
     """Env options a controller needs (a trained model fixes reward, actions and frames)."""
     if not is_model(name):
         return {}
-    from deconav.agents.policy import load_policy
-
-    return load_policy(name).env_options()
+    return load_checked_policy(name).env_options()
 
 
 @dataclass
@@ -177,10 +211,13 @@ def render_episode(
     """Run one episode and write it as a GIF (every step) or PNG (the final picture);
     ``shield`` as in :func:`make_controller`."""
     from deconav.envs.render import save_frames
+    from deconav.outputs import check_output
 
     out = Path(out)
     if out.suffix.lower() not in (".gif", ".png"):
         raise DecoNavError(f"{out}: --out must end in .gif or .png")
+    check_output(out, directory=False)
+    check_controller(controller)
     env_options = {**controller_env_options(controller), **env_options}
     env = DecoNavEnv(scenario, render_mode="rgb_array", **env_options)
     ctrl = make_controller(controller, env, shield)

@@ -12,6 +12,7 @@ may not drive into space nobody has mapped, and a lidar beam stops there.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -393,7 +394,11 @@ def _read_gray(image_path: Path, yaml_path: Path) -> tuple[np.ndarray, np.ndarra
         return ConfigError(yaml_path, "image", text)
 
     try:
-        with Image.open(image_path) as img:
+        with warnings.catch_warnings():
+            # Pillow warns of big images; the size is checked here, against a lower limit.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            img = Image.open(image_path)
+        with img:
             w, h = img.size
             if w * h > MAX_IMAGE_PIXELS:
                 raise problem(
