@@ -131,7 +131,8 @@ def test_scientific_notation_in_a_scenario(tmp_path):
         (
             "a: &a [1,1,1,1,1,1,1,1,1,1]\n"
             + "".join(
-                f"{c}: &{c} [{', '.join([f'*{p}'] * 10)}]\n" for p, c in zip("abcdefg", "bcdefgh")
+                f"{c}: &{c} [{', '.join([f'*{p}'] * 10)}]\n"
+                for p, c in zip("abcdefg", "bcdefgh", strict=True)
             ),
             "aliases expanded",
         ),
