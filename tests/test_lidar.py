@@ -11,7 +11,16 @@ import math
 import numpy as np
 import pytest
 
-from deconav.sim import BatchSim, DiscSpec, LidarSpec, OccupancyGrid, WorldSpec, rasterize, scan
+from deconav.sim import (
+    BatchSim,
+    DiscSpec,
+    EpisodeSpec,
+    LidarSpec,
+    OccupancyGrid,
+    WorldSpec,
+    rasterize,
+    scan,
+)
 
 RES = 0.025
 ROOM_HALF = 2.0  # inner faces of the room walls at +-2 m
@@ -241,7 +250,11 @@ def test_auto_takes_edges_on_shipped_maps_and_march_on_a_speckled_one():
     # A scanned map full of single-cell speckle: thousands of tiny edges in every tile.
     rng = np.random.default_rng(0)
     occ = rng.random((400, 400)) < 0.02
-    world = WorldSpec(OccupancyGrid(occ, RES, (-5.0, -5.0)), lidar=LidarSpec(range_max=3.5))
+    # Its free pockets are small: no goal 1.5 m from a start (placement refuses that), so none.
+    world = WorldSpec(
+        OccupancyGrid(occ, RES, (-5.0, -5.0)), lidar=LidarSpec(range_max=3.5),
+        episode=EpisodeSpec(min_goal_distance=0.0),
+    )  # fmt: skip
     assert BatchSim(world, 1, seed=0).lidar_method == "march"
     with pytest.raises(ValueError, match="lidar method"):
         BatchSim(world, 1, seed=0, lidar_method="raytrace")

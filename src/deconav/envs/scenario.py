@@ -40,7 +40,6 @@ from deconav import yaml_io
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim.grid import OccupancyGrid, load_map_server, rasterize
 from deconav.sim.limits import (
-    MAX_BEAMS,
     MAX_DISCS,
     MAX_EPISODE_STEPS,
     MAX_WAYPOINTS,
@@ -170,6 +169,8 @@ def _fill(cls: type, values: Any, source: Path, section: str, **extra: Any) -> A
         return cls(**kwargs)
     except TypeError as exc:
         raise ConfigError(source, section, str(exc)) from None
+    except ConfigError as exc:  # the spec's own check: add the file
+        raise ConfigError(source, exc.field, exc.problem) from None
 
 
 def _coerce(value: Any, default: Any, source: Path, where: str) -> Any:
@@ -347,7 +348,6 @@ def _check_ranges(
             (getattr(robot, n) > 0, f"robot.{n}", "positive (.inf for no limit)")
             for n in ("accel_max", "alpha_max")
         ),
-        (lidar.beams > 0, "lidar.beams", "at least 1"),
         (finite(lidar.range_max) and lidar.range_max > 0, "lidar.range_max", "a positive number"),
         (0 <= lidar.range_min < lidar.range_max, "lidar.range_min", "in [0, range_max)"),
         (finite(lidar.noise_std) and lidar.noise_std >= 0, "lidar.noise_std", "a number >= 0"),
@@ -373,7 +373,6 @@ def _check_ranges(
             section, _, name = where.partition(".")
             value = getattr({"robot": robot, "lidar": lidar, "episode": episode}[section], name)
             raise ConfigError(path, where, f"must be {need}, got {value}")
-    check_at_most(lidar.beams, MAX_BEAMS, path, "lidar.beams", "beams")
     check_at_most(episode.max_steps, MAX_EPISODE_STEPS, path, "episode.max_steps", "steps")
     check_at_most(sum(d.count for d in discs), MAX_DISCS, path, "moving_obstacles", "discs")
     # A step longer than the robot's (or a disc's) diameter can jump a wall unseen: collisions
@@ -421,88 +420,3 @@ def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> 
                     f"the route from {pts[j]} to {pts[(j + 1) % len(pts)]} runs into the "
                     f"static map or off it near ({x[k]:.2f}, {y[k]:.2f})",
                 )
-
-
-def _check_ranges(
-    path: Path, robot: RobotSpec, lidar: LidarSpec, episode: EpisodeSpec, discs: list[DiscSpec]
-) -> None:
-    """The ranges of the robot, lidar, episode and disc values (types are already checked)."""
-    finite = math.isfinite
-    checks = [
-        *(
-            (finite(getattr(robot, n)) and getattr(robot, n) > 0, f"robot.{n}", "a positive number")
-            for n in ("collision_radius", "v_max", "w_max")
-        ),
-        *(
-            (getattr(robot, n) > 0, f"robot.{n}", "positive (.inf for no limit)")
-            for n in ("accel_max", "alpha_max")
-        ),
-        (lidar.beams > 0, "lidar.beams", "at least 1"),
-        (finite(lidar.range_max) and lidar.range_max > 0, "lidar.range_max", "a positive number"),
-        (0 <= lidar.range_min < lidar.range_max, "lidar.range_min", "in [0, range_max)"),
-        (finite(lidar.noise_std) and lidar.noise_std >= 0, "lidar.noise_std", "a number >= 0"),
-        (0 <= lidar.dropout <= 1, "lidar.dropout", "in [0, 1]"),
-        (finite(episode.dt) and episode.dt > 0, "episode.dt", "a positive number"),
-        (episode.max_steps > 0, "episode.max_steps", "at least 1"),
-        (
-            finite(episode.goal_tolerance) and episode.goal_tolerance > 0,
-            "episode.goal_tolerance",
-            "a positive number",
-        ),
-        *(
-            (
-                finite(getattr(episode, n)) and getattr(episode, n) >= 0,
-                f"episode.{n}",
-                "a number >= 0",
-            )
-            for n in ("min_goal_distance", "spawn_clearance")
-        ),
-    ]
-    for ok, where, need in checks:
-        if not ok:
-            section, _, name = where.partition(".")
-            value = getattr({"robot": robot, "lidar": lidar, "episode": episode}[section], name)
-            raise ConfigError(path, where, f"must be {need}, got {value}")
-    check_at_most(lidar.beams, MAX_BEAMS, path, "lidar.beams", "beams")
-    check_at_most(episode.max_steps, MAX_EPISODE_STEPS, path, "episode.max_steps", "steps")
-    check_at_most(sum(d.count for d in discs), MAX_DISCS, path, "moving_obstacles", "discs")
-    # A step longer than the robot's (or a disc's) diameter can jump a wall unseen: collisions
-    # are checked where each step ends.
-    hop = robot.v_max * episode.dt
-    if hop > 2 * robot.collision_radius:
-        raise ConfigError(
-            path, "robot.v_max",
-            f"v_max * dt = {hop:.3g} m per step, more than the robot's diameter "
-            f"{2 * robot.collision_radius:.3g} m: it could pass through walls between steps",
-        )  # fmt: skip
-    for i, d in enumerate(discs):
-        if d.speed[1] * episode.dt > 2 * d.radius:
-            raise ConfigError(
-                path, f"moving_obstacles[{i}].speed",
-                f"speed * dt = {d.speed[1] * episode.dt:.3g} m per step, more than the disc's "
-                f"diameter {2 * d.radius:.3g} m: it could pass through walls between steps",
-            )  # fmt: skip
-
-
-def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> None:
-    """A patrol route must keep the whole disc off the static map (workers don't walk through
-    walls)."""
-    clear = grid.clearance
-    rows, cols = clear.shape
-    for i, d in enumerate(discs):
-        pts = d.waypoints if d.motion == "patrol" else []
-        for j in range(len(pts)):
-            (x0, y0), (x1, y1) = pts[j], pts[(j + 1) % len(pts)]
-            n = max(2, int(math.hypot(x1 - x0, y1 - y0) / (0.5 * grid.resolution)))
-            for k in range(n + 1):
-                x = x0 + (x1 - x0) * k / n
-                y = y0 + (y1 - y0) * k / n
-                r, c = grid.world_to_cell(x, y)
-                inside = 0 <= r < rows and 0 <= c < cols
-                if not inside or clear[r, c] < d.radius:
-                    raise ConfigError(
-                        source,
-                        f"moving_obstacles[{i}].waypoints[{j}]",
-                        f"the route from {pts[j]} to {pts[(j + 1) % len(pts)]} runs into the "
-                        f"static map near ({x:.2f}, {y:.2f})",
-                    )

@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from deconav.errors import ConfigError
 from deconav.sim.grid import OccupancyGrid
+from deconav.sim.limits import MAX_BEAMS, check_at_most
 
 MOTIONS = ("bounce", "patrol", "wander")
 
@@ -52,6 +54,13 @@ class LidarSpec:
     range_max: float = 3.5
     noise_std: float = 0.0
     dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        # Here, not in the scenario loader: an env option (``beams=``) replaces the count too.
+        beams = self.beams
+        if isinstance(beams, bool) or not isinstance(beams, (int, np.integer)) or beams < 1:
+            raise ConfigError(None, "lidar.beams", f"expected a whole number >= 1, got {beams!r}")
+        check_at_most(int(beams), MAX_BEAMS, None, "lidar.beams", "beams")
 
     @property
     def offsets(self) -> np.ndarray:
