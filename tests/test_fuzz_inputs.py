@@ -3,7 +3,7 @@ values and model files, each a random mutation of a valid one.
 
 The only allowed outcomes are success or a :class:`~deconav.errors.DecoNavError` whose message is
 one line naming the file or the field (from the CLI: exit status 2 and one line on stderr), each
-within 30 s. Bounded: a few dozen examples per input kind, about two minutes in all on one core.
+within 30 s. Bounded: 12 to 40 examples per input kind, under a minute in all on a quiet core.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import copy
 import io
 import itertools
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,12 @@ from deconav.sim.grid import load_map_server
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "env1-static" / "ppo-s" / "model.pt"
 SLOW = 30.0  # seconds: nothing may take longer
+#: DECONAV_FUZZ_SCALE=20 runs 20 times the examples, freshly random (a deeper search by hand).
+SCALE = int(os.environ.get("DECONAV_FUZZ_SCALE", "1"))
 FUZZ = settings(
-    max_examples=40,
+    max_examples=40 * SCALE,
     deadline=None,
-    derandomize=True,  # the same examples every run: a failure is reproducible
+    derandomize=SCALE == 1,  # the suite's examples are the same every run: failures reproduce
     phases=[Phase.explicit, Phase.generate],  # no shrinking: it can take many minutes here
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
 )
@@ -173,7 +176,7 @@ def test_mutated_scenarios(tmp_path_factory, doc):
         _allowed(exc, ("scenario.yaml",))
 
 
-@settings(FUZZ, max_examples=25)
+@settings(FUZZ, max_examples=25 * SCALE)
 @given(text=text_damage(_dump(SCENARIO)))
 def test_damaged_scenario_text(tmp_path_factory, text):
     path = _new_dir(tmp_path_factory) / "scenario.yaml"
@@ -265,7 +268,7 @@ NUMBER = st.one_of(
 PLACE = st.sampled_from(["new/x", "afile", "afile/x", ".", "deep/a/b/c"])
 
 
-@settings(FUZZ, max_examples=30)
+@settings(FUZZ, max_examples=30 * SCALE)
 @given(
     command=st.sampled_from(["eval", "render"]),
     seed=NUMBER,
@@ -313,7 +316,7 @@ GOOD_TRAIN = {"seed": ["0", "7"], "steps": ["64"], "setting": ["lr=1e-3", "n_ste
               "place": ["new/x", "deep/a/b"]}  # fmt: skip
 
 
-@settings(FUZZ, max_examples=12)
+@settings(FUZZ, max_examples=12 * SCALE)
 @given(
     bad=st.sampled_from(sorted(BAD_TRAIN)),
     draws=st.fixed_dictionaries(
@@ -384,7 +387,7 @@ def _corrupt(change: tuple, path: Path) -> None:
     torch.save(saved, path)
 
 
-@settings(FUZZ, max_examples=30)
+@settings(FUZZ, max_examples=30 * SCALE)
 @given(change=_corruptions(), command=st.sampled_from(["eval", "render"]))
 def test_corrupted_model_files(tmp_path_factory, capsys, change, command):
     folder = _new_dir(tmp_path_factory)

@@ -384,3 +384,25 @@ def test_vector_env_action_shapes():
     with pytest.raises(ValueError, match="whole numbers"):
         disc.step(np.array([0, 1, 2.5, 3]))
     disc.step(np.array([0, 1, 2, 3]))
+
+
+# -- found by tests/test_fuzz_inputs.py ----------------------------------------------------------
+
+
+def test_file_names_with_nul_bytes(tmp_path):
+    (tmp_path / "m.yaml").write_text('image: "m\\0.pgm"\nresolution: 0.05\n')
+    with pytest.raises(ConfigError, match=r"m\.yaml: image: expected a file name"):
+        load_map_server(tmp_path / "m.yaml")
+    m = scenario_error(tmp_path, 'map: {map_server: "a\\0b.yaml"}\n')
+    assert "map.map_server: expected a file name" in m
+    m = scenario_error(tmp_path, 'extends: "env1\\0static"\n')
+    assert "extends: expected a file name" in m
+
+
+def test_shapes_and_routes_far_off_the_map(tmp_path, recwarn):
+    far = "    - {type: circle, center: [1e300, -1e300], radius: 1e299}\n"
+    (tmp_path / "ok.yaml").write_text(ROOM + far)
+    assert load_scenario(str(tmp_path / "ok.yaml")).world.grid.occupied.sum() > 0
+    route = "moving_obstacles: [{motion: patrol, waypoints: [[0, 0], [1e300, 1e300]]}]\n"
+    assert "waypoints[0]" in scenario_error(tmp_path, ROOM + route)
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]

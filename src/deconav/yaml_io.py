@@ -63,7 +63,7 @@ def loads(text: str, source: str | Path | None = None) -> Any:
 def read(path: str | Path, what: str = "file") -> Any:
     """The YAML document in ``path``; ``what`` names the kind of file in messages ("scenario
     file", "map file", ...)."""
-    path = Path(path)
+    path = Path(file_name(str(path), None, "path"))
     try:
         if path.is_dir():
             raise ConfigError(path, None, f"is a directory, expected a YAML {what}")
@@ -92,6 +92,14 @@ def read_mapping(path: str | Path, what: str = "file", empty_ok: bool = True) ->
         found = "nothing" if data is None else f"a {type(data).__name__}"
         raise ConfigError(path, None, f"expected a mapping of fields at the top, found {found}")
     return data
+
+
+def file_name(value: Any, source: str | Path | None, field: str) -> str:
+    """``value`` if it can name a file (a non-empty string without NUL bytes), else a
+    :class:`ConfigError` naming ``field``."""
+    if not isinstance(value, str) or not value or "\0" in value:
+        raise ConfigError(source, field, f"expected a file name, got {value!r}")
+    return value
 
 
 def yaml_problem(exc: yaml.YAMLError) -> str:

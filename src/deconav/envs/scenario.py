@@ -131,15 +131,11 @@ def _load_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     # Paths inside the file are relative to it; make them absolute before merging.
     m = data.get("map")
     if isinstance(m, dict) and "map_server" in m:
-        if not isinstance(m["map_server"], str) or not m["map_server"]:
-            raise ConfigError(
-                path, "map.map_server", f"expected a file name, got {m['map_server']!r}"
-            )
+        yaml_io.file_name(m["map_server"], path, "map.map_server")
         m["map_server"] = str((path.parent / m["map_server"]).resolve())
     if "extends" in data:
         parent = data.pop("extends")
-        if not isinstance(parent, str) or not parent:
-            raise ConfigError(path, "extends", f"expected a scenario name or path, got {parent!r}")
+        yaml_io.file_name(parent, path, "extends")
         parent_path = (
             resolve(parent)
             if (builtin_dir() / f"{parent}.yaml").is_file()
@@ -408,7 +404,12 @@ def _check_patrols(grid: OccupancyGrid, discs: list[DiscSpec], source: Path) -> 
             n = max(2, int(length / (0.5 * grid.resolution)))
             t = np.linspace(0.0, 1.0, n + 1)
             x, y = x0 + (x1 - x0) * t, y0 + (y1 - y0) * t
-            r, c = grid.world_to_cell(x, y)
+            # Clipped to a cell beyond the map: still off it, and no integer overflow.
+            xa, xb, ya, yb = grid.extent
+            r, c = grid.world_to_cell(
+                np.clip(x, xa - grid.resolution, xb + grid.resolution),
+                np.clip(y, ya - grid.resolution, yb + grid.resolution),
+            )
             inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
             bad = ~inside
             bad[inside] = clear[r[inside], c[inside]] < d.radius

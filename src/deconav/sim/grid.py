@@ -24,7 +24,7 @@ from scipy import ndimage
 
 from deconav.errors import ConfigError
 from deconav.sim.limits import MAX_IMAGE_PIXELS, MAX_MAP_CELLS, check_at_most
-from deconav.yaml_io import read_mapping
+from deconav.yaml_io import file_name, read_mapping
 
 
 @dataclass
@@ -173,8 +173,9 @@ def _window(
     those centres: a shape is tested on its own window, not on the whole map."""
     rows, cols = grid.shape
     o, r = np.asarray(grid.origin), grid.resolution
-    c0, r0 = np.clip(np.floor((lo - o) / r).astype(np.int64) - 1, 0, [cols, rows])
-    c1, r1 = np.clip(np.ceil((hi - o) / r).astype(np.int64) + 1, 0, [cols, rows])
+    # Clipped as floats first: a shape far off the map must not overflow the integer cast.
+    c0, r0 = np.clip(np.floor((lo - o) / r) - 1, 0, [cols, rows]).astype(np.int64)
+    c1, r1 = np.clip(np.ceil((hi - o) / r) + 1, 0, [cols, rows]).astype(np.int64)
     # Cell centres exactly as cell_centers() computes them, so windows change no cell.
     xs = grid.origin[0] + (np.arange(c0, c1) + 0.5) * r
     ys = grid.origin[1] + (np.arange(r0, r1) + 0.5) * r
@@ -325,8 +326,7 @@ def load_map_server(path: str | Path) -> OccupancyGrid:
         raise ConfigError(path, unknown[0], f"unknown field; known: {', '.join(MAP_SERVER_FIELDS)}")
     if "image" not in meta:
         raise ConfigError(path, "image", "missing; name the PGM/PNG file of the map")
-    if not isinstance(meta["image"], str) or not meta["image"]:
-        raise ConfigError(path, "image", f"expected a file name, got {meta['image']!r}")
+    file_name(meta["image"], path, "image")
     resolution = _positive(meta.get("resolution"), str(path), "resolution")
     origin = meta.get("origin", [0.0, 0.0, 0.0])
     if not isinstance(origin, list) or len(origin) not in (2, 3):
