@@ -406,3 +406,12 @@ def test_shapes_and_routes_far_off_the_map(tmp_path, recwarn):
     route = "moving_obstacles: [{motion: patrol, waypoints: [[0, 0], [1e300, 1e300]]}]\n"
     assert "waypoints[0]" in scenario_error(tmp_path, ROOM + route)
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+
+
+def test_teacher_options_checked(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = ["imitate", "env1-static", "--teacher", "predictive", "--teacher-option", "beam=abc"]
+    assert "--teacher-option beam='abc': expected a whole number" in cli_error(capsys, argv)
+    argv = ["imitate", "env1-static", "--teacher", "astar", "--teacher-option", "beam=5"]
+    assert "--teacher-option beam: unknown; known: none" in cli_error(capsys, argv)
+    assert list(tmp_path.iterdir()) == []

@@ -90,13 +90,13 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
 
     from deconav.agents.config import parse_overrides, train_config
     from deconav.agents.imitation import ImitationConfig, imitate
-    from deconav.evaluation.rollout import CONTROLLERS
+    from deconav.evaluation.rollout import CONTROLLERS, check_controller_options
 
     if args.teacher not in CONTROLLERS:
         raise DecoNavError(
             f"{args.teacher}: --teacher: unknown controller; use one of {', '.join(sorted(CONTROLLERS))}"
         )
-    options = parse_overrides(args.teacher_option)
+    options = check_controller_options(args.teacher, parse_overrides(args.teacher_option))
     teacher = functools.partial(CONTROLLERS[args.teacher], **options)
     name = " ".join([args.teacher, *(f"{k}={v}" for k, v in options.items())])
     if args.resume:

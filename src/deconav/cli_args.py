@@ -33,7 +33,7 @@ def seed_arg(text: str) -> int:
     """A seed: a whole number from 0 to :data:`MAX_SEED`."""
     value = _whole(text)
     if not 0 <= value <= MAX_SEED:
-        raise argparse.ArgumentTypeError(f"{value}: a seed must be between 0 and {MAX_SEED}")
+        raise argparse.ArgumentTypeError(f"{value}: must be between 0 and {MAX_SEED}")
     return value
 
 
@@ -43,7 +43,7 @@ def count_arg(limit: int, what: str) -> Callable[[str], int]:
     def parse(text: str) -> int:
         value = _whole(text)
         if not 1 <= value <= limit:
-            raise argparse.ArgumentTypeError(f"{value}: {what} must be between 1 and {limit:,}")
+            raise argparse.ArgumentTypeError(f"{value}: must be between 1 and {limit:,}")
         return value
 
     parse.__name__ = what  # argparse names the type in some messages

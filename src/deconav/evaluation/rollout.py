@@ -63,19 +63,34 @@ SHIELD_OPTIONS = {"horizon": (int, 1, 1000), "beam": (int, 1, 100_000),
 their type and range (the upper ends keep a search within minutes per episode)."""
 
 
+CONTROLLER_OPTIONS = {
+    "predictive": SHIELD_OPTIONS,
+    "goal-seeker": {"safe_distance": (float, 0.0, 10.0)},
+}
+"""Keyword arguments a controller takes as ``--teacher-option`` (the others take none)."""
+
+
 def check_shield_options(options: dict[str, Any]) -> dict[str, Any]:
     """``options`` if every one is a known shield option of the right type and range, else a
     :class:`DecoNavError` naming it."""
+    return _check_options(options, SHIELD_OPTIONS, "--shield-option")
+
+
+def check_controller_options(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """The same for the keyword arguments of controller ``name`` (``--teacher-option``)."""
+    return _check_options(options, CONTROLLER_OPTIONS.get(name, {}), "--teacher-option")
+
+
+def _check_options(options: dict[str, Any], table: dict, flag: str) -> dict[str, Any]:
     for key, value in options.items():
-        if key not in SHIELD_OPTIONS:
-            raise DecoNavError(f"--shield-option {key}: unknown; use {', '.join(SHIELD_OPTIONS)}")
-        kind, lo, hi = SHIELD_OPTIONS[key]
+        if key not in table:
+            known = ", ".join(table) or "none"
+            raise DecoNavError(f"{flag} {key}: unknown; known: {known}")
+        kind, lo, hi = table[key]
         number = isinstance(value, (int, float)) and not isinstance(value, bool)
         if not number or (kind is int and value != int(value)) or not lo <= value <= hi:
             what = "a whole number" if kind is int else "a number"
-            raise DecoNavError(
-                f"--shield-option {key}={value!r}: expected {what} from {lo} to {hi:,}"
-            )
+            raise DecoNavError(f"{flag} {key}={value!r}: expected {what} from {lo} to {hi:,}")
         options[key] = kind(value)
     return options
 
