@@ -415,3 +415,34 @@ def test_teacher_options_checked(tmp_path, capsys, monkeypatch):
     argv = ["imitate", "env1-static", "--teacher", "astar", "--teacher-option", "beam=5"]
     assert "--teacher-option beam: unknown; known: none" in cli_error(capsys, argv)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_costly_polygons_refused_before_rasterising(tmp_path):
+    th = np.linspace(0, 2 * np.pi, 1000, endpoint=False)
+    points = [[round(5 + 4 * float(np.cos(t)), 4), round(5 + 4 * float(np.sin(t)), 4)] for t in th]
+    text = f"map: {{resolution: 0.01, bounds: [0, 0, 10, 10], shapes: [{{type: polygon, points: {points}}}]}}\n"
+    t0 = time.perf_counter()
+    m = scenario_error(tmp_path, text)
+    assert "map.shapes[0].points" in m and "split the polygon" in m
+    assert time.perf_counter() - t0 < 2.0
+
+
+@pytest.mark.parametrize(
+    ("reward", "field"),
+    [
+        ("{c_progress: .inf}", "reward.c_progress"),
+        ("{gamma: 5}", "reward.gamma"),
+        ("{goal_reward: .nan}", "reward.goal_reward"),
+        ("{geodesic_resolution: -1}", "reward.geodesic_resolution"),
+    ],
+)
+def test_reward_values_checked(tmp_path, reward, field):
+    assert f": {field}: " in scenario_error(tmp_path, ROOM + f"reward: {reward}\n")
+
+
+def test_geodesic_resolution_limited(tmp_path, capsys):
+    (tmp_path / "g.yaml").write_text(
+        ROOM + "reward: {progress_metric: geodesic, geodesic_resolution: 1e-6}\n"
+    )
+    err = cli_error(capsys, ["eval", str(tmp_path / "g.yaml"), "goal-seeker", "--episodes", "1"])
+    assert "geodesic_resolution" in err and "limit" in err

@@ -7,6 +7,7 @@ Each ``*_arg`` function is an argparse ``type``: it returns the value or raises
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Callable
 
 from deconav.errors import DecoNavError
@@ -18,8 +19,9 @@ MAX_SEED = 2**32 - 1
 MAX_EPISODES = 1_000_000
 """Most episodes of one evaluation (a million is days of planner time already)."""
 
-MAX_WORKERS = 256
-"""Most worker processes."""
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+"""Most worker processes: 4 a core (each holds its own simulator and imports; more only
+compete for the cores and the memory)."""
 
 
 def _whole(text: str) -> int:

@@ -114,9 +114,14 @@ def reward_config(spec: str | Mapping[str, Any] | RewardConfig | None, source: s
                 raise ConfigError(source, f"reward.{k}", f"use euclidean or geodesic, got {v!r}")
             continue
         expect_bool = isinstance(names[k].default, bool)
-        if expect_bool != isinstance(v, bool) or not isinstance(v, (bool, int, float)):
-            kind = "true or false" if expect_bool else "a number"
+        number = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not (isinstance(v, bool) if expect_bool else number):
+            kind = "true or false" if expect_bool else "a finite number"
             raise ConfigError(source, f"reward.{k}", f"expected {kind}, got {v!r}")
+    if not 0 < values.get("gamma", 1.0) <= 1:
+        raise ConfigError(source, "reward.gamma", f"must be in (0, 1], got {values['gamma']}")
+    if values.get("geodesic_resolution", 0.05) < 0:
+        raise ConfigError(source, "reward.geodesic_resolution", "must be >= 0 (0: the map's)")
     return RewardConfig(**values)
 
 

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from deconav import yaml_io
+from deconav.envs.reward import reward_config
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim.grid import OccupancyGrid, load_map_server, rasterize
 from deconav.sim.limits import (
@@ -319,6 +320,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         placement(world)
     except ConfigError as exc:
         raise ConfigError(path, exc.field, exc.problem) from None
+    reward_config(raw.get("reward", "default"), str(path))  # checked now, built per env
     name = raw.get("name", path.stem)
     return Scenario(
         name=str(name),

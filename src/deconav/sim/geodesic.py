@@ -18,6 +18,7 @@ import skfmm
 from scipy import ndimage
 
 from deconav.sim.grid import OccupancyGrid
+from deconav.sim.limits import MAX_MAP_CELLS, check_at_most
 
 
 class GeodesicField:
@@ -34,6 +35,10 @@ class GeodesicField:
         x0, x1, y0, y1 = grid.extent
         cols = max(2, int(round((x1 - x0) / res)))
         rows = max(2, int(round((y1 - y0) / res)))
+        check_at_most(
+            rows * cols, MAX_MAP_CELLS, None, "geodesic_resolution",
+            f"cells of the distance field at {res} m",
+        )  # fmt: skip
         self.res = res
         self.origin = (x0, y0)
         self.shape = (rows, cols)

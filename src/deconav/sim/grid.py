@@ -23,7 +23,7 @@ import yaml
 from scipy import ndimage
 
 from deconav.errors import ConfigError
-from deconav.sim.limits import MAX_IMAGE_PIXELS, MAX_MAP_CELLS, check_at_most
+from deconav.sim.limits import MAX_IMAGE_PIXELS, MAX_MAP_CELLS, MAX_POLYGON_TESTS, check_at_most
 from deconav.yaml_io import file_name, read_mapping
 
 
@@ -160,8 +160,16 @@ def _positive(value: Any, source: str | None, name: str) -> float:
     return float(value)
 
 
-def _inside_polygon(X: np.ndarray, Y: np.ndarray, corners: np.ndarray) -> np.ndarray:
+def _inside_polygon(
+    X: np.ndarray, Y: np.ndarray, corners: np.ndarray, source: str | None, where: str
+) -> np.ndarray:
     from matplotlib.path import Path as MplPath  # lazy: keeps `import deconav.sim` fast
+
+    check_at_most(
+        X.size * len(corners), MAX_POLYGON_TESTS, source, where,
+        f"cell-corner tests ({len(corners):,} corners over {X.size:,} cells; split the polygon "
+        "or coarsen the map)",
+    )  # fmt: skip
 
     return MplPath(corners).contains_points(np.c_[X.ravel(), Y.ravel()]).reshape(X.shape)
 
@@ -220,7 +228,7 @@ def _shape_window_mask(
         angle = math.radians(_finite(shape.get("angle", 0.0), source, f"{where}.angle"))
         corners = _rectangle_corners(center, size, angle)
         rows, cols, X, Y = _window(grid, corners.min(0), corners.max(0))
-        return rows, cols, _inside_polygon(X, Y, corners)
+        return rows, cols, _inside_polygon(X, Y, corners, source, where)
     if kind == "circle":
         center = _vec(shape.get("center"), 2, source, f"{where}.center")
         radius = max(_positive(shape.get("radius"), source, f"{where}.radius"), half_cell)
@@ -235,7 +243,7 @@ def _shape_window_mask(
         if poly.ndim != 2 or poly.shape[1] != 2 or len(poly) < 3 or not np.isfinite(poly).all():
             raise ConfigError(source, f"{where}.points", "expected at least 3 [x, y] points")
         rows, cols, X, Y = _window(grid, poly.min(0), poly.max(0))
-        return rows, cols, _inside_polygon(X, Y, poly)
+        return rows, cols, _inside_polygon(X, Y, poly, source, f"{where}.points")
     if kind == "segment":
         a = _vec(shape.get("start"), 2, source, f"{where}.start")
         b = _vec(shape.get("end"), 2, source, f"{where}.end")

@@ -27,6 +27,12 @@ MAX_DISCS = 1024
 MAX_WAYPOINTS = 1000
 """Waypoints of one patrol route."""
 
+MAX_POLYGON_TESTS = 200_000_000
+"""Cell-edge tests of one polygon or rectangle (cells of its bounding box x its corners): the
+point-in-polygon test costs 20-70 ns each, so this is 4-15 s. A rectangle never reaches it
+(4 corners x the map limit is 67 M); a 100-corner outline may cover 2 M cells (70 m x 70 m at
+5 cm)."""
+
 MAX_EPISODE_STEPS = 1_000_000
 """``episode.max_steps``: 55 hours of driving at the usual 0.2 s period."""
 
