@@ -108,10 +108,11 @@ def _cells(world: WorldSpec, reachable, X, Y, regions, what: str) -> np.ndarray:
             f"the free space {region}is enclosed: no {what} there can be reached from the "
             "map's main free space",
         )  # fmt: skip
+    why = " (they lie inside or against obstacles); move or enlarge them" if regions else ""
     raise ConfigError(
         None, where,
-        f"no {what} position {region}is free and {ep.spawn_clearance} m from obstacles (it lies "
-        "inside or against obstacles); move or enlarge the region or lower spawn_clearance",
+        f"no {what} position {region}is free and {ep.spawn_clearance} m from obstacles{why}; "
+        "or lower spawn_clearance",
     )  # fmt: skip
 
 
