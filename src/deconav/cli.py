@@ -7,6 +7,7 @@
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
     deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
+    deconav import-map FILE.ifc|FILE.dxf --out DIR     a building storey or CAD plan to a scenario
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
 file and field and exits with status 2.
@@ -236,6 +237,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
 
+def _cmd_import_map(args: argparse.Namespace) -> int:
+    from deconav.buildings.command import import_map
+
+    print(
+        import_map(
+            args.file, args.out, storey=args.storey, cut_height=args.cut_height,
+            resolution=args.resolution, margin=args.margin, layers=args.layers, units=args.units,
+            wall_thickness=args.wall_thickness, room_layer=args.room_layer, name=args.name,
+        )
+    )  # fmt: skip
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="deconav",
@@ -331,6 +345,26 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
     b.add_argument("--no-peer", action="store_true", help="skip the peer (IR-SIM / SB3)")
     b.set_defaults(func=_cmd_bench)
+
+    im = sub.add_parser(
+        "import-map", help="an IFC storey or a DXF plan to a map_server map and a scenario"
+    )
+    im.add_argument("file", help="building model (.ifc) or CAD drawing (.dxf)")
+    im.add_argument("--out", required=True, help="directory for map.yaml, map.pgm, scenario.yaml")
+    im.add_argument("--storey", help="IFC: storey name or index, lowest first (default 0)")
+    im.add_argument(
+        "--cut-height", type=float, default=1.0, help="IFC: section height above the floor, m"
+    )
+    im.add_argument("--resolution", type=float, default=0.05, help="cell size, m (default 0.05)")
+    im.add_argument("--margin", type=float, default=0.5, help="free border, m (default 0.5)")
+    im.add_argument("--layers", help="DXF: obstacle layers, comma-separated (WALLS,COLUMNS)")
+    im.add_argument("--units", help="DXF: drawing unit m, cm, mm, in or ft (default $INSUNITS)")
+    im.add_argument(
+        "--wall-thickness", type=float, default=0.15, help="DXF: width of wall lines, m"
+    )
+    im.add_argument("--room-layer", help="DXF: layer of closed room outlines named by text")
+    im.add_argument("--name", help="scenario name (default from the file and storey)")
+    im.set_defaults(func=_cmd_import_map)
     return p
 
 

@@ -44,6 +44,7 @@ def draw_frame(
         np.where(grid.occupied, 0.15, 1.0), origin="lower", extent=grid.extent, cmap="gray",
         vmin=0, vmax=1, interpolation="nearest",
     )  # fmt: skip
+    _label_rooms(ax, getattr(getattr(core, "scenario", None), "rooms", ()))
     x, y, th = sim.pose[i]
     # Lidar rays from the robot to each return.
     angles = th + core.world.lidar.offsets
@@ -86,6 +87,15 @@ def draw_frame(
     image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return image
+
+
+def _label_rooms(ax, rooms) -> None:
+    """Each room's outline (faint) and its name at its label point (an imported building)."""
+    for room in rooms:
+        xs, ys = zip(*room.outline, room.outline[0], strict=True)
+        ax.plot(xs, ys, color="tab:cyan", lw=0.6, alpha=0.5, zorder=1)
+        ax.text(*room.label_at, room.label, fontsize=6, ha="center", va="center",
+                color="0.25", zorder=2, clip_on=True)  # fmt: skip
 
 
 def save_frames(frames: Sequence[np.ndarray], out: str | Path, fps: int = 10) -> Path:

@@ -18,6 +18,11 @@ A scenario file has these sections (all but ``map`` optional)::
       - {motion: bounce|patrol|wander, radius: 0.15, speed: [0.1, 0.3], count: 1,
          waypoints: [[x, y], ...], turn_std: 1.0, appear: [first_step, last_step]}
     reward: default                 # a preset name or a mapping, see deconav.envs.reward
+    rooms:                          # named places (written by `deconav import-map`)
+      - {name: "0.12", long_name: Kitchen, outline: [[x, y], ...], label_at: [x, y]}
+
+A start or goal region is a rectangle or the name of a room (its ``name`` or ``long_name``; a
+name shared by several rooms means any of them): ``goal_regions: [Kitchen, [0, 0, 1, 1]]``.
 
 A ROS map_server YAML (``image:``, ``resolution:``, ...) is accepted as a scenario too: its map,
 with the default robot, lidar and episode rules.
@@ -50,6 +55,7 @@ _SECTIONS = {
     "episode",
     "moving_obstacles",
     "reward",
+    "rooms",
 }
 
 
@@ -63,6 +69,28 @@ class Scenario:
     reward: Any = "default"
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
+    rooms: list[Room] = field(default_factory=list)
+
+
+@dataclass
+class Room:
+    """A named place on the map, usable as a start or goal region and labelled by the renderer.
+
+    Args:
+        name: the room's short name (an IfcSpace's Name, such as ``"0.12"``).
+        long_name: its descriptive name (``"Kitchen"``) or None.
+        outline: the room's plan polygon, ``[(x, y), ...]`` in metres.
+        label_at: where the renderer writes the name (a point inside the outline).
+    """
+
+    name: str
+    long_name: str | None
+    outline: list[tuple[float, float]]
+    label_at: tuple[float, float]
+
+    @property
+    def label(self) -> str:
+        return self.long_name or self.name
 
 
 def builtin_dir() -> Path:
@@ -198,19 +226,54 @@ def _number_list(value: Any, n: int | None, source: Path, where: str) -> list[fl
     return [float(v) for v in value]
 
 
-def _regions(
-    value: Any, source: Path, where: str
-) -> list[tuple[float, float, float, float]] | None:
+def _regions(value: Any, source: Path, where: str, rooms: list[Room]) -> list | None:
+    """Rectangles ``(xmin, ymin, xmax, ymax)`` and room outlines (tuples of points)."""
     if value is None:
         return None
     if not isinstance(value, list) or not value:
-        raise ConfigError(source, where, "expected a list of [xmin, ymin, xmax, ymax] rectangles")
-    out = []
+        raise ConfigError(
+            source, where, "expected a list of [xmin, ymin, xmax, ymax] rectangles or room names"
+        )
+    out: list = []
     for i, r in enumerate(value):
+        if isinstance(r, str):
+            matches = [tuple(room.outline) for room in rooms if r in (room.name, room.long_name)]
+            if not matches:
+                known = ", ".join(sorted({room.label for room in rooms})) or "none"
+                raise ConfigError(source, f"{where}[{i}]", f"no room named {r!r}; rooms: {known}")
+            out.extend(matches)
+            continue
         x0, y0, x1, y1 = _number_list(r, 4, source, f"{where}[{i}]")
         if x1 <= x0 or y1 <= y0:
             raise ConfigError(source, f"{where}[{i}]", "need xmin < xmax and ymin < ymax")
         out.append((x0, y0, x1, y1))
+    return out
+
+
+def _rooms(items: Any, source: Path) -> list[Room]:
+    if items is None:
+        return []
+    if not isinstance(items, list):
+        raise ConfigError(source, "rooms", "expected a list of rooms")
+    out = []
+    for i, item in enumerate(items):
+        where = f"rooms[{i}]"
+        if not isinstance(item, Mapping) or not isinstance(item.get("name"), (str, int, float)):
+            raise ConfigError(source, f"{where}.name", "each room needs a name")
+        unknown = set(item) - {"name", "long_name", "outline", "label_at"}
+        if unknown:
+            raise ConfigError(source, f"{where}.{sorted(unknown)[0]}", "unknown field")
+        pts = item.get("outline")
+        if not isinstance(pts, list) or len(pts) < 3:
+            raise ConfigError(source, f"{where}.outline", "expected 3 or more [x, y] points")
+        outline = [
+            tuple(_number_list(p, 2, source, f"{where}.outline[{j}]")) for j, p in enumerate(pts)
+        ]
+        xs, ys = zip(*outline, strict=True)
+        label = item.get("label_at", [sum(xs) / len(xs), sum(ys) / len(ys)])
+        long_name = item.get("long_name")
+        out.append(Room(str(item["name"]), None if long_name is None else str(long_name),
+                        outline, tuple(_number_list(label, 2, source, f"{where}.label_at"))))  # fmt: skip
     return out
 
 
@@ -286,8 +349,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if ep_raw is None and raw.get("episode") is not None:
         raise ConfigError(path, "episode", "expected a mapping")
     ep_raw = ep_raw or {}
-    starts = _regions(ep_raw.pop("start_regions", None), path, "episode.start_regions")
-    goals = _regions(ep_raw.pop("goal_regions", None), path, "episode.goal_regions")
+    rooms = _rooms(raw.get("rooms"), path)
+    starts = _regions(ep_raw.pop("start_regions", None), path, "episode.start_regions", rooms)
+    goals = _regions(ep_raw.pop("goal_regions", None), path, "episode.goal_regions", rooms)
     episode = _fill(EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals)
     _check_positive(path, "robot", robot, ("collision_radius", "v_max", "w_max", "accel_max",
                                            "alpha_max"))  # fmt: skip
@@ -308,6 +372,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         reward=raw.get("reward", "default"),
         source=str(path),
         raw=raw,
+        rooms=rooms,
     )
 
 

@@ -21,7 +21,7 @@ from scipy import ndimage
 from deconav.errors import DecoNavError
 from deconav.sim import kernels
 from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
-from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
+from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps, region_mask
 from deconav.sim.world import MOTIONS, WorldSpec
 
 LIDAR_METHODS = ("auto", "edges", "march")
@@ -166,8 +166,8 @@ class BatchSim:
             ok = reachable & (clear >= ep.spawn_clearance)
             if regions:
                 inside = np.zeros_like(ok)
-                for x0, y0, x1, y1 in regions:
-                    inside |= (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
+                for region in regions:
+                    inside |= region_mask(grid, region)
                 ok &= inside
             if not ok.any():
                 raise DecoNavError(

@@ -161,6 +161,16 @@ def _inside_polygon(grid: OccupancyGrid, corners: np.ndarray) -> np.ndarray:
     return MplPath(corners).contains_points(np.c_[X.ravel(), Y.ravel()]).reshape(X.shape)
 
 
+def region_mask(grid: OccupancyGrid, region: tuple) -> np.ndarray:
+    """Cells whose centre lies in a start/goal region: a rectangle ``(xmin, ymin, xmax, ymax)``
+    (edges included) or a polygon ``((x, y), ...)`` such as a room's outline."""
+    if len(region) and np.ndim(region[0]) == 1:
+        return _inside_polygon(grid, np.asarray(region, dtype=float))
+    x0, y0, x1, y1 = region
+    X, Y = grid.cell_centers()
+    return (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
+
+
 def shape_mask(
     grid: OccupancyGrid, shape: Mapping[str, Any], source: str | None = None, where: str = "shape"
 ) -> np.ndarray:

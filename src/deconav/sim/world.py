@@ -69,7 +69,8 @@ class EpisodeSpec:
         goal_tolerance: the goal is reached when the robot centre is closer than this (m).
         min_goal_distance: start and goal are at least this far apart (m, straight line).
         spawn_clearance: start and goal are at least this far from any obstacle (m).
-        start_regions: rectangles ``(xmin, ymin, xmax, ymax)`` for the start, or None for anywhere.
+        start_regions: rectangles ``(xmin, ymin, xmax, ymax)`` or polygons ``((x, y), ...)``
+            (a room's outline) for the start, or None for anywhere.
         goal_regions: the same for the goal.
     """
 
@@ -78,8 +79,8 @@ class EpisodeSpec:
     goal_tolerance: float = 0.25
     min_goal_distance: float = 1.5
     spawn_clearance: float = 0.3
-    start_regions: list[tuple[float, float, float, float]] | None = None
-    goal_regions: list[tuple[float, float, float, float]] | None = None
+    start_regions: list[tuple] | None = None
+    goal_regions: list[tuple] | None = None
 
 
 @dataclass
