@@ -10,10 +10,12 @@ How each kind of element becomes plan (docs/buildings.md says the same for users
   top treads; a bed or a table lower than the plane would not show at all);
 - doors (IfcDoor, leaf and lining) are not obstacles: a door is taken as open, its passage the
   width of the opening it fills (the rough opening, a few cm wider than the clear width);
-- wall openings (IfcOpeningElement) are subtracted from their wall by IfcOpenShell; an opening
-  whose bottom is above the floor (a window, a hatch) is closed again in plan, because the robot
-  can pass only openings that reach the floor;
-- holes in the storey's floor slab (a stair void, a shaft) are occupied: the robot would fall;
+- an opening (IfcOpeningElement) that reaches the floor is cut out of its wall's section; one
+  whose bottom is above the floor (a window's, a hatch's) is not, because the robot can pass
+  only openings that reach the floor. The cut is done in plan (shapely), not by IfcOpenShell's
+  3D booleans, which are most of the cost of a model's geometry;
+- holes in the storey's floor slab (openings through it, or holes in its profile: a stair void,
+  a shaft) are occupied: the robot would fall;
 - IfcSpace volumes are not obstacles: each becomes a named room.
 """
 
@@ -32,6 +34,7 @@ from deconav.errors import DecoNavError
 FOOTPRINT_CLASSES = ("IfcStair", "IfcStairFlight", "IfcFurnishingElement")
 NOT_OBSTACLES = ("IfcDoor", "IfcFeatureElement", "IfcVirtualElement", "IfcSpatialElement")
 FLOOR_STEP = 0.05  # m: an opening whose bottom is higher than this above the floor is closed
+GEOMETRY_LIBRARY = "hybrid-cgal-simple-opencascade"
 FLOOR_SLAB_TOLERANCE = 0.3  # m: a slab whose top is this close to the floor level is the floor
 
 
@@ -95,7 +98,12 @@ def _members(model, storey) -> list:
     for p in list(products):
         for rel in getattr(p, "HasOpenings", ()) or ():
             products.add(rel.RelatedOpeningElement)
-    return [p for p in products if p.Representation is not None]
+    keep = ("IfcSpace", "IfcOpeningElement")
+    return [
+        p for p in products
+        if p.Representation is not None
+        and (p.is_a(keep[0]) or p.is_a(keep[1]) or not any(p.is_a(c) for c in NOT_OBSTACLES))
+    ]  # fmt: skip
 
 
 def _shapes(model, products: list):
@@ -104,8 +112,13 @@ def _shapes(model, products: list):
 
     settings = ifcopenshell.geom.settings()
     settings.set("use-world-coords", True)
+    settings.set("disable-opening-subtractions", True)  # done in plan, see the module doc
     threads = max(1, min(8, multiprocessing.cpu_count()))
-    iterator = ifcopenshell.geom.iterator(settings, model, threads, include=products)
+    # CGAL's simple kernel meshes extrusions and breps about 3x faster than OpenCASCADE here
+    # (0.7 against 2 ms a shape) and hands what it cannot do to OpenCASCADE.
+    iterator = ifcopenshell.geom.iterator(
+        settings, model, threads, include=products, geometry_library=GEOMETRY_LIBRARY
+    )
     if not iterator.initialize():
         return
     while True:
@@ -146,37 +159,36 @@ def read_storey(path: str | Path, storey: str | None = None, cut_height: float =
         )
     plan = Plan(source=f"{label} (index {index}) cut at {cut_height:.2f} m")
     z_cut = floor + cut_height
-    sections: dict[int, list[Polygon]] = {}
-    openings, floor_slabs, top = [], [], -np.inf
+    sections: dict[int, list[Polygon]] = {}  # element id -> its section, openings not yet cut
+    openings: dict[int, list] = {}  # host element id -> its openings' (verts, faces)
+    floor_slabs, top = [], -np.inf
     for product, verts, faces in _shapes(model, _members(model, entity)):
         if product.is_a("IfcSpace"):
             _add_room(plan, product, verts, faces, z_cut)
-            continue
-        if product.is_a("IfcOpeningElement"):
-            openings.append((product, verts, faces))
-            continue
-        if any(product.is_a(c) for c in NOT_OBSTACLES):
-            continue
-        top = max(top, float(verts[:, 2].max()))
-        plan.elements += 1
-        if any(product.is_a(c) for c in FOOTPRINT_CLASSES):
-            plan.add(mesh_footprint(verts, faces, z_cut))
-            continue
-        cut = polygons_of(mesh_section(verts, faces, z_cut))
-        sections[product.id()] = cut
-        plan.obstacles.extend(cut)
-        if (
-            product.is_a("IfcSlab")
-            and abs(float(verts[:, 2].max()) - floor) <= FLOOR_SLAB_TOLERANCE
-        ):
-            floor_slabs.append((verts, faces))
+        elif product.is_a("IfcOpeningElement"):
+            for rel in product.VoidsElements or ():
+                openings.setdefault(rel.RelatingBuildingElement.id(), []).append((verts, faces))
+        else:
+            top = max(top, float(verts[:, 2].max()))
+            plan.elements += 1
+            if any(product.is_a(c) for c in FOOTPRINT_CLASSES):
+                plan.add(mesh_footprint(verts, faces, z_cut))
+                continue
+            sections[product.id()] = polygons_of(mesh_section(verts, faces, z_cut))
+            if (
+                product.is_a("IfcSlab")
+                and abs(float(verts[:, 2].max()) - floor) <= FLOOR_SLAB_TOLERANCE
+            ):
+                floor_slabs.append((product.id(), verts, faces))
     if above is None and plan.elements and top <= z_cut:
         raise DecoNavError(
             f"{label}: --cut-height {cut_height} is above the storey (its highest element ends "
             f"{top - floor:.2f} m above its floor)"
         )
-    _close_raised_openings(plan, openings, sections, floor, z_cut)
-    _add_floor_holes(plan, floor_slabs)
+    for eid, polys in sections.items():
+        plan.obstacles.extend(_cut_openings(polys, openings.get(eid, ()), floor, z_cut))
+    for eid, verts, faces in floor_slabs:
+        _add_floor_holes(plan, verts, faces, openings.get(eid, ()))
     return plan
 
 
@@ -192,23 +204,30 @@ def _add_room(plan: Plan, space, verts: np.ndarray, faces: np.ndarray, z_cut: fl
     plan.rooms.append(RoomOutline(str(name), space.LongName or None, Polygon(outline.exterior)))
 
 
-def _close_raised_openings(plan: Plan, openings: list, sections: dict, floor: float, z_cut: float):
-    """Put back the wall where an opening that does not reach the floor crosses the cut plane:
-    the opening's section, within the convex hull of its host's section."""
-    for opening, verts, faces in openings:
-        if float(verts[:, 2].min()) <= floor + FLOOR_STEP:
-            continue  # a door or a passage: stays open
-        rel = opening.VoidsElements[0] if opening.VoidsElements else None
-        host = sections.get(rel.RelatingBuildingElement.id()) if rel else None
-        cut = mesh_section(verts, faces, z_cut)
-        if not host or cut is None:
-            continue
-        plan.add(cut.intersection(shapely.union_all(host).convex_hull))
+def _cut_openings(polys: list[Polygon], openings, floor: float, z_cut: float) -> list[Polygon]:
+    """An element's section less the sections of its openings that reach the floor (doors,
+    passages); openings higher up (windows) leave the element closed in plan."""
+    cuts = [
+        mesh_section(verts, faces, z_cut)
+        for verts, faces in openings
+        if float(verts[:, 2].min()) <= floor + FLOOR_STEP
+    ]
+    cuts = [c for c in cuts if c is not None and not c.is_empty]
+    if not polys or not cuts:
+        return polys
+    hole = shapely.union_all(cuts)
+    return [q for p in polys for q in polygons_of(p.difference(hole))]
 
 
-def _add_floor_holes(plan: Plan, floor_slabs: list) -> None:
-    """Holes in the floor slabs, seen at mid-depth, are obstacles (the robot would fall)."""
-    for verts, faces in floor_slabs:
-        mid = 0.5 * (float(verts[:, 2].min()) + float(verts[:, 2].max()))
-        for poly in polygons_of(mesh_section(verts, faces, mid)):
-            plan.obstacles.extend(Polygon(ring) for ring in poly.interiors)
+def _add_floor_holes(plan: Plan, verts: np.ndarray, faces: np.ndarray, openings) -> None:
+    """Holes in a floor slab are obstacles (the robot would fall): holes in its profile and its
+    openings, both seen at the slab's mid-depth."""
+    mid = 0.5 * (float(verts[:, 2].min()) + float(verts[:, 2].max()))
+    slab = polygons_of(mesh_section(verts, faces, mid))
+    for poly in slab:
+        plan.obstacles.extend(Polygon(ring) for ring in poly.interiors)
+    outline = shapely.union_all([Polygon(p.exterior) for p in slab]) if slab else None
+    for o_verts, o_faces in openings:
+        cut = mesh_section(o_verts, o_faces, mid)
+        if cut is not None and outline is not None:
+            plan.add(cut.intersection(outline))

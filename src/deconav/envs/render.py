@@ -94,8 +94,9 @@ def _label_rooms(ax, rooms) -> None:
     for room in rooms:
         xs, ys = zip(*room.outline, room.outline[0], strict=True)
         ax.plot(xs, ys, color="tab:cyan", lw=0.6, alpha=0.5, zorder=1)
-        ax.text(*room.label_at, room.label, fontsize=6, ha="center", va="center",
-                color="0.25", zorder=2, clip_on=True)  # fmt: skip
+        ax.text(*room.label_at, room.label, fontsize=6, ha="center", va="center", color="0.2",
+                zorder=2, clip_on=True, bbox={"boxstyle": "round,pad=0.15", "fc": "white",
+                                              "ec": "none", "alpha": 0.75})  # fmt: skip
 
 
 def save_frames(frames: Sequence[np.ndarray], out: str | Path, fps: int = 10) -> Path:
