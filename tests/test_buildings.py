@@ -317,3 +317,29 @@ def test_missing_extra_is_one_line(monkeypatch, tmp_path, capsys):
     )
     err = _cli_error(capsys, tmp_path / "plan.dxf", "--out", tmp_path / "o", "--layers", "W")
     assert "needs ezdxf" in err and "deconav[buildings]" in err
+
+
+# ---------------------------------------------------------------------------------------------
+# The sample building
+
+
+@pytest.mark.slow
+def test_sample_flat_every_room_reachable_through_its_doors(tmp_path):
+    from deconav.buildings.checks import room_distances
+    from deconav.buildings.sample import FLAT_ROOMS, sample_flat
+
+    src = sample_flat(tmp_path / "flat.ifc")
+    import_map(src, tmp_path / "ground", resolution=RES)
+    sc = load_scenario(tmp_path / "ground" / "scenario.yaml")
+    assert [r.long_name for r in sc.rooms] == [long for _, long, _ in FLAT_ROOMS]
+    outlines = [r.outline for r in sc.rooms]
+    D = room_distances(sc.world.grid, outlines, sc.world.robot.collision_radius)
+    assert np.isfinite(D).all()
+    # Through the doors, not around them: a robot wider than the 0.8-0.9 m doors reaches none.
+    wide = room_distances(sc.world.grid, outlines, 0.5)
+    assert np.isinf(wide[~np.eye(len(outlines), dtype=bool)]).all()
+    # The loft's floor has the stair void: occupied, the rest of the loft free.
+    import_map(src, tmp_path / "loft", storey="Loft", resolution=RES)
+    loft = load_map_server(tmp_path / "loft" / "map.yaml")
+    assert loft.occupied[loft.world_to_cell(10.6, 4.55)]
+    assert not loft.occupied[loft.world_to_cell(6.0, 4.5)]

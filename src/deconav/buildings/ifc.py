@@ -189,6 +189,7 @@ def read_storey(path: str | Path, storey: str | None = None, cut_height: float =
         plan.obstacles.extend(_cut_openings(polys, openings.get(eid, ()), floor, z_cut))
     for eid, verts, faces in floor_slabs:
         _add_floor_holes(plan, verts, faces, openings.get(eid, ()))
+    plan.rooms.sort(key=lambda r: (r.name, r.long_name or ""))  # threads yield in any order
     return plan
 
 
