@@ -133,6 +133,20 @@ def test_ifc_door_is_open_for_the_robot_and_rooms_connect(ifc_out):
     assert grid.occupied[wall]
 
 
+def test_ifc_plan_does_not_depend_on_the_cut_height(ifc_out, tmp_path):
+    """Cut at 2.5 m, above the door (2.1 m) and the window: the door stays open, the wall
+    under the window closed, the stair and the cabinet keep their footprints: the plan at 1 m,
+    less the window's lining (2.5 cm proud of the wall), which the higher plane misses."""
+    import_map(ifc_out[0] / "flat.ifc", tmp_path / "high", cut_height=2.5, resolution=RES)
+    high = load_map_server(tmp_path / "high" / "map.yaml")
+    low = load_map_server(ifc_out[0] / "out" / "map.yaml")
+    assert high.origin == low.origin and high.shape == low.shape
+    X, Y = _centres(low)
+    differ = high.occupied != low.occupied
+    assert shapely.contains_xy(box(0.3, 0.1, 1.3, 0.15), X[differ], Y[differ]).all()
+    assert differ.sum() <= 1.0 / RES
+
+
 def test_ifc_spaces_are_rooms_not_obstacles(ifc_out):
     tmp, _ = ifc_out
     sc = load_scenario(tmp / "out" / "scenario.yaml")

@@ -98,12 +98,14 @@ def _members(model, storey) -> list:
     for p in list(products):
         for rel in getattr(p, "HasOpenings", ()) or ():
             products.add(rel.RelatedOpeningElement)
-    keep = ("IfcSpace", "IfcOpeningElement")
-    return [
-        p for p in products
-        if p.Representation is not None
-        and (p.is_a(keep[0]) or p.is_a(keep[1]) or not any(p.is_a(c) for c in NOT_OBSTACLES))
-    ]  # fmt: skip
+    return [p for p in products if p.Representation is not None and _wanted(p)]
+
+
+def _wanted(product) -> bool:
+    """Whether a product's shape is needed: spaces, openings and every obstacle (not doors)."""
+    if product.is_a("IfcSpace") or product.is_a("IfcOpeningElement"):
+        return True
+    return not any(product.is_a(c) for c in NOT_OBSTACLES)
 
 
 def _shapes(model, products: list):
@@ -186,7 +188,7 @@ def read_storey(path: str | Path, storey: str | None = None, cut_height: float =
             f"{top - floor:.2f} m above its floor)"
         )
     for eid, polys in sections.items():
-        plan.obstacles.extend(_cut_openings(polys, openings.get(eid, ()), floor, z_cut))
+        plan.obstacles.extend(_cut_openings(polys, openings.get(eid, ()), floor))
     for eid, verts, faces in floor_slabs:
         _add_floor_holes(plan, verts, faces, openings.get(eid, ()))
     plan.rooms.sort(key=lambda r: (r.name, r.long_name or ""))  # threads yield in any order
@@ -205,11 +207,12 @@ def _add_room(plan: Plan, space, verts: np.ndarray, faces: np.ndarray, z_cut: fl
     plan.rooms.append(RoomOutline(str(name), space.LongName or None, Polygon(outline.exterior)))
 
 
-def _cut_openings(polys: list[Polygon], openings, floor: float, z_cut: float) -> list[Polygon]:
-    """An element's section less the sections of its openings that reach the floor (doors,
-    passages); openings higher up (windows) leave the element closed in plan."""
+def _cut_openings(polys: list[Polygon], openings, floor: float) -> list[Polygon]:
+    """An element's section less the plan of its openings that reach the floor (doors,
+    passages), each cut at its own mid-height so that a door stays open whatever the cut
+    height; openings higher up (windows) leave the element closed in plan."""
     cuts = [
-        mesh_section(verts, faces, z_cut)
+        mesh_section(verts, faces, 0.5 * (float(verts[:, 2].min()) + float(verts[:, 2].max())))
         for verts, faces in openings
         if float(verts[:, 2].min()) <= floor + FLOOR_STEP
     ]
