@@ -281,6 +281,19 @@ def test_dxf_plan_matches_the_analytic_footprint(tmp_path, unit, insunits, flag)
     assert not grid.occupied[grid.world_to_cell(3.5, 2.5)]  # the FURNITURE layer is not read
 
 
+def test_dxf_hatch_island_stays_free(tmp_path):
+    """A hatched shaft wall with its shaft (an island): the ring is occupied, the shaft free."""
+    doc = ezdxf.new(units=6)
+    hatch = doc.modelspace().add_hatch(dxfattribs={"layer": "WALLS"})
+    hatch.paths.add_polyline_path([(0, 0), (2, 0), (2, 2), (0, 2)], flags=1)  # external
+    hatch.paths.add_polyline_path([(0.5, 0.5), (1.5, 0.5), (1.5, 1.5), (0.5, 1.5)], flags=0)
+    doc.saveas(tmp_path / "shaft.dxf")
+    import_map(tmp_path / "shaft.dxf", tmp_path / "out", resolution=RES, layers="WALLS")
+    grid = load_map_server(tmp_path / "out" / "map.yaml")
+    iou, extra, missed = _compare(grid, box(0, 0, 2, 2).difference(box(0.5, 0.5, 1.5, 1.5)))
+    assert iou == 1.0 and not grid.occupied[grid.world_to_cell(1.0, 1.0)]
+
+
 # ---------------------------------------------------------------------------------------------
 # Bad input: one line, exit 2
 
