@@ -370,3 +370,18 @@ def test_sample_flat_every_room_reachable_through_its_doors(tmp_path):
     loft = load_map_server(tmp_path / "loft" / "map.yaml")
     assert loft.occupied[loft.world_to_cell(10.6, 4.55)]
     assert not loft.occupied[loft.world_to_cell(6.0, 4.5)]
+
+
+def test_buildings_imports_nothing_above_sim():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, deconav.buildings.command, deconav.buildings.ifc, deconav.buildings.dxf, "
+        "deconav.buildings.checks, deconav.buildings.sample\n"
+        "above = ('deconav.envs', 'deconav.agents', 'deconav.planners', 'deconav.evaluation', "
+        "'deconav.cli')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(above)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
