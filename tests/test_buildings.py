@@ -52,10 +52,8 @@ def _truth_ifc():
 def _build_ifc(path, length_unit="m"):
     m = A.new_model([("Ground", 0.0), ("First", 3.0)], length_unit=length_unit)
     ground = m.by_type("IfcBuildingStorey")[0]
-    walls = [
-        A.add_wall(m, ground, a, b, 0.2, 2.8, name=f"outer {i}")
-        for i, (a, b) in enumerate([((0, 0), (6, 0)), ((6, 0), (6, 4)), ((6, 4), (0, 4)), ((0, 4), (0, 0))])
-    ]  # fmt: skip
+    corners = [(0, 0), (6, 0), (6, 4), (0, 4)]
+    walls = [A.add_wall(m, ground, corners[i], corners[(i + 1) % 4], 0.2, 2.8) for i in range(4)]
     A.add_window(m, walls[0], along=0.3, width=1.0, sill=0.9, height=1.2)
     x, y0, w = DOOR
     inner = A.add_wall(m, ground, (x, 0), (x, 4), 0.1, 2.8, name="inner")

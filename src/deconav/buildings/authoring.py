@@ -184,8 +184,8 @@ def add_column(model, storey, center: Point, size: float, height: float, round_=
     """A square column of side ``size`` m (or a round one of diameter ``size``) at ``center``."""
     if round_:
         n = 48
-        pts = [(0.5 * size * math.cos(2 * math.pi * k / n), 0.5 * size * math.sin(2 * math.pi * k / n))
-               for k in range(n)]  # fmt: skip
+        angles = [2 * math.pi * k / n for k in range(n)]
+        pts = [(0.5 * size * math.cos(a), 0.5 * size * math.sin(a)) for a in angles]
     else:
         h = 0.5 * size
         pts = [(-h, -h), (h, -h), (h, h), (-h, h)]

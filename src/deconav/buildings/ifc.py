@@ -196,7 +196,7 @@ def read_storey(path: str | Path, storey: str | None = None, cut_height: float =
 
 
 def _add_room(plan: Plan, space, verts: np.ndarray, faces: np.ndarray, z_cut: float) -> None:
-    """An IfcSpace as a room: its section at the cut plane (or mid-height if the plane misses it)."""
+    """An IfcSpace as a room: its section at the cut plane (mid-height if the plane misses it)."""
     zlo, zhi = float(verts[:, 2].min()), float(verts[:, 2].max())
     z = z_cut if zlo < z_cut < zhi else 0.5 * (zlo + zhi)
     polys = polygons_of(mesh_section(verts, faces, z))

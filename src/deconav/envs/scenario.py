@@ -271,9 +271,10 @@ def _rooms(items: Any, source: Path) -> list[Room]:
         ]
         xs, ys = zip(*outline, strict=True)
         label = item.get("label_at", [sum(xs) / len(xs), sum(ys) / len(ys)])
+        label_at = tuple(_number_list(label, 2, source, f"{where}.label_at"))
         long_name = item.get("long_name")
-        out.append(Room(str(item["name"]), None if long_name is None else str(long_name),
-                        outline, tuple(_number_list(label, 2, source, f"{where}.label_at"))))  # fmt: skip
+        long_name = None if long_name is None else str(long_name)
+        out.append(Room(str(item["name"]), long_name, outline, label_at))  # type: ignore[arg-type]
     return out
 
 
