@@ -119,6 +119,11 @@ def mesh_footprint(verts: np.ndarray, faces: np.ndarray, z_top: float) -> BaseGe
     Stairs and furniture take this instead of a section: a stair flight cut at 1 m shows only
     its upper treads and a table or bed lower than the cut plane shows nothing, but the robot
     can drive under neither.
+
+    Args:
+        verts: ``(n, 3)`` vertex coordinates, metres.
+        faces: ``(m, 3)`` vertex indices of the triangles.
+        z_top: faces whose lowest vertex is at or above this height (m) are left out.
     """
     low = verts[faces][:, :, 2].min(axis=1) < z_top
     tri = verts[faces[low]][:, :, :2]
@@ -148,6 +153,14 @@ def rasterise(plan: Plan, resolution: float, margin: float = 0.5) -> OccupancyGr
     The origin is a multiple of ``resolution``, so faces on that lattice fall on cell edges.
     Obstacles thinner than 1.5 cells (a partition, a glass wall) are first grown to that width, so
     that they stay closed (as :func:`deconav.sim.grid.shape_mask` does for thin shapes).
+
+    Args:
+        plan: what an importer read.
+        resolution: cell size, metres.
+        margin: free border around the plan's obstacles and rooms, metres.
+
+    Raises:
+        DecoNavError: the grid would have more than :data:`MAX_CELLS` cells.
     """
     x0, y0, x1, y1 = plan_bounds(plan, margin)
     ox = round(math.floor(x0 / resolution) * resolution, 9)
