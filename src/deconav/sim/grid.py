@@ -191,6 +191,16 @@ def _window(
     return slice(r0, r1), slice(c0, c1), X, Y
 
 
+def region_mask(grid: OccupancyGrid, region: tuple) -> np.ndarray:
+    """Cells whose centre lies in a start/goal region: a rectangle ``(xmin, ymin, xmax, ymax)``
+    (edges included) or a polygon ``((x, y), ...)`` such as a room's outline."""
+    X, Y = grid.cell_centers()
+    if len(region) and np.ndim(region[0]) == 1:
+        return _inside_polygon(X, Y, np.asarray(region, dtype=float), None, "region")
+    x0, y0, x1, y1 = region
+    return (x0 <= X) & (x1 >= X) & (y0 <= Y) & (y1 >= Y)
+
+
 def shape_mask(
     grid: OccupancyGrid, shape: Mapping[str, Any], source: str | None = None, where: str = "shape"
 ) -> np.ndarray:

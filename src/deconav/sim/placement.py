@@ -16,6 +16,7 @@ import numpy as np
 from scipy import ndimage
 
 from deconav.errors import ConfigError
+from deconav.sim.grid import region_mask
 from deconav.sim.world import WorldSpec
 
 SPAWN_DISC_GAP = 0.2
@@ -81,6 +82,14 @@ def placement(world: WorldSpec) -> Placement:
     return Placement(reachable, start, goal, disc)
 
 
+def _bounds(region: tuple) -> tuple[float, float, float, float]:
+    """``(xmin, ymin, xmax, ymax)`` of a rectangle region or of a polygon's corners."""
+    if len(region) and np.ndim(region[0]) == 1:
+        xy = np.asarray(region, dtype=float)
+        return (*xy.min(axis=0), *xy.max(axis=0))
+    return tuple(region)
+
+
 def _cells(world: WorldSpec, reachable, X, Y, regions, what: str) -> np.ndarray:
     grid, ep = world.grid, world.episode
     field = f"episode.{what}_regions"
@@ -89,19 +98,20 @@ def _cells(world: WorldSpec, reachable, X, Y, regions, what: str) -> np.ndarray:
     if regions:
         x0, x1, y0, y1 = grid.extent
         inside[:] = False
-        for k, (a, b, c, d) in enumerate(regions):
+        for k, region in enumerate(regions):
+            a, b, c, d = _bounds(region)
             if c < x0 or a > x1 or d < y0 or b > y1:
                 raise ConfigError(
                     None, f"{field}[{k}]",
-                    f"[{a}, {b}, {c}, {d}] lies outside the map (x {x0:g}..{x1:g}, "
+                    f"[{a:g}, {b:g}, {c:g}, {d:g}] lies outside the map (x {x0:g}..{x1:g}, "
                     f"y {y0:g}..{y1:g})",
                 )  # fmt: skip
-            inside |= (a <= X) & (c >= X) & (b <= Y) & (d >= Y)
+            inside |= region_mask(grid, region)
     ok = reachable & clear_enough & inside
     if ok.any():
         return np.ascontiguousarray(np.c_[X[ok], Y[ok]])
     where = field if regions else "episode.spawn_clearance"
-    region = "in these rectangles " if regions else ""
+    region = "in these regions " if regions else ""
     if (inside & clear_enough & (grid.clearance >= world.robot.collision_radius)).any():
         raise ConfigError(
             None, where,
