@@ -50,6 +50,8 @@ _SECTIONS = {
     "episode",
     "moving_obstacles",
     "reward",
+    "clutter",  # the clutter and crowd layers of a site, see deconav.envs.sites
+    "crowd",
 }
 
 
@@ -63,6 +65,19 @@ class Scenario:
     reward: Any = "default"
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
+    site: Any = None
+    """A :class:`~deconav.sim.layout.SiteRecipe` if the layout is drawn per episode seed
+    (``map: {generator: site}``, ``clutter:``, ``crowd:``); then ``world`` is only a preview
+    and :func:`deconav.envs.sites.episode_scenario` gives an episode's own scenario."""
+    plan: OccupancyGrid | None = field(default=None, repr=False)
+    """The known plan (structure only, no clutter) where it differs from ``world.grid``."""
+    layout: Any = field(default=None, repr=False)
+    """The :class:`~deconav.sim.layout.SiteLayout` an episode's scenario was made from."""
+
+    @property
+    def known_plan(self) -> OccupancyGrid:
+        """What the robot may know of the map: the plan without clutter."""
+        return self.plan if self.plan is not None else self.world.grid
 
 
 def builtin_dir() -> Path:
@@ -277,10 +292,15 @@ def _discs(items: Any, source: Path) -> list[DiscSpec]:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name, or a scenario / map_server YAML file by path."""
+    from deconav.envs import sites  # generated floors and clutter layers
+
     path = resolve(name_or_path)
     raw = _load_raw(path)
-    grid = _grid(raw.get("map"), path)
     robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
+    _check_positive(path, "robot", robot, ("collision_radius",))
+    recipe = sites.site_recipe(raw, path, robot)
+    generated = recipe is not None and recipe.floor is not None
+    grid = None if generated else _grid(raw.get("map"), path)
     lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
     ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
     if ep_raw is None and raw.get("episode") is not None:
@@ -298,6 +318,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not (0 <= lidar.dropout <= 1 and lidar.noise_std >= 0):
         raise ConfigError(path, "lidar.dropout", "need 0 <= dropout <= 1 and noise_std >= 0")
     discs = _discs(raw.get("moving_obstacles"), path)
+    plan = grid
+    if generated:
+        if any(d.motion == "patrol" for d in discs):
+            raise ConfigError(path, "moving_obstacles", "patrol routes need a fixed map; on a "
+                              "generated floor use the crowd section's workers")  # fmt: skip
+        shown = sites.preview(recipe, robot, episode.dt)
+        grid, plan, discs = shown.grid, shown.plan, discs + shown.discs
     _check_patrols(grid, discs, path)
     world = WorldSpec(grid, robot, lidar, episode, discs)
     name = raw.get("name", path.stem)
@@ -308,6 +335,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         reward=raw.get("reward", "default"),
         source=str(path),
         raw=raw,
+        site=recipe,
+        plan=plan if recipe is not None else None,
     )
 
 
