@@ -19,7 +19,7 @@ from deconav.envs.lookahead import action_survival
 from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
-from deconav.errors import ConfigError
+from deconav.errors import ConfigError, DecoNavError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
 
@@ -137,6 +137,12 @@ class NavCore:
         **options: Any,
     ):
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        if self.scenario.site is not None:
+            raise DecoNavError(
+                f"{self.scenario.name}: draws its layout per episode seed; run one episode's "
+                "layout (deconav.envs.sites.episode_scenario) or DecoNavEnv, which draws one "
+                "at each reset (one batch of many layouts: docs/sites.md)"
+            )
         self.config = cfg = env_config(self.scenario, options, reward)
         world = self.scenario.world
         if cfg.beams is not None:

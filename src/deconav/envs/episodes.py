@@ -8,12 +8,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from deconav.envs.core import RUNNING, NavCore
-from deconav.envs.scenario import Scenario
+from deconav.envs.scenario import Scenario, load_scenario
 
 
 @dataclass
@@ -74,9 +75,46 @@ _FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance",
            "smoothness")  # fmt: skip
 
 
+class _CoreStack:
+    """One-environment cores stepped as one batch: the episodes of a site scenario, each on
+    its own layout (what :func:`_run_chunk` reads of a NavCore, concatenated)."""
+
+    def __init__(self, scenarios: list[Scenario], seeds: np.ndarray, env_options: dict):
+        self.cores = [NavCore(sc, 1, seed=[int(s)], **env_options)
+                      for sc, s in zip(scenarios, seeds, strict=True)]  # fmt: skip
+
+    def reset(self) -> None:
+        for c in self.cores:
+            c.reset()
+
+    def __getattr__(self, name: str) -> np.ndarray:  # obs, prev_cmd
+        return np.concatenate([getattr(c, name) for c in self.cores])
+
+    @property
+    def sim(self) -> SimpleNamespace:
+        names = ("pose", "goal", "steps", "path_len", "min_clear")
+        return SimpleNamespace(**{k: np.concatenate([getattr(c.sim, k) for c in self.cores])
+                                  for k in names})  # fmt: skip
+
+    def step(self, actions: Any) -> dict[str, np.ndarray]:
+        a = np.asarray(actions)
+        outs = [c.step(a[i : i + 1]) for i, c in enumerate(self.cores)]
+        return {k: np.concatenate([o[k] for o in outs]) for k in ("reward", "outcome")}
+
+
+def _batch_of(scenario, seeds: np.ndarray, env_options: dict):
+    """A NavCore over ``seeds``; on a site scenario a stack of each seed's own layout."""
+    from deconav.envs.sites import episode_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if sc.site is None:
+        return NavCore(sc, len(seeds), seed=[int(s) for s in seeds], **env_options)
+    return _CoreStack([episode_scenario(sc, int(s)) for s in seeds], seeds, env_options)
+
+
 def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBatch:
     n = len(seeds)
-    core = NavCore(scenario, n, seed=[int(s) for s in seeds], **env_options)
+    core = _batch_of(scenario, seeds, env_options)
     core.reset()
     start, goal = core.sim.pose.copy(), core.sim.goal.copy()
     outcome = np.zeros(n, dtype=np.int64)
@@ -108,15 +146,19 @@ def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray
     the map's own grid with obstacles inflated by the collision radius, less the tolerance.
     First order: about 1.5 % long round a wall end on a 2.5 cm grid (tested), so path ratios read
     slightly low near walls."""
-    from deconav.envs.scenario import load_scenario
+    from deconav.envs.sites import episode_scenario
     from deconav.sim.geodesic import GeodesicField
 
-    world = (scenario if isinstance(scenario, Scenario) else load_scenario(scenario)).world
-    field = GeodesicField(world.grid, world.robot.collision_radius)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    world = sc.world
+    field = None if sc.site is not None else GeodesicField(world.grid, world.robot.collision_radius)
     tol = world.episode.goal_tolerance
     out = np.empty(len(batch.seeds))
     for k in range(len(batch.seeds)):
         gx, gy = batch.goal[k]
+        if sc.site is not None:  # each episode on its own layout
+            grid = episode_scenario(sc, int(batch.seeds[k])).world.grid
+            field = GeodesicField(grid, world.robot.collision_radius)
         d = field.compute(gx, gy)
         out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
     return np.maximum(out, 1e-6)

@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 
 from deconav.envs.core import NavCore
-from deconav.envs.scenario import Scenario
+from deconav.envs.scenario import Scenario, load_scenario
+from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
 
 
 class DecoNavEnv(gym.Env):
@@ -39,6 +40,8 @@ class DecoNavEnv(gym.Env):
 
     Args:
         scenario: a built-in scenario name, a scenario / map_server YAML path, or a Scenario.
+            On a site scenario (a layout per episode seed) each reset draws the seed's layout;
+            a reset without a seed draws a training seed (below the held-out range).
         render_mode: ``"rgb_array"`` to get frames from :meth:`render`.
         reward: a reward preset name (``default``, ``eq10``, ``base``), mapping or RewardConfig;
             None takes the scenario's.
@@ -56,7 +59,14 @@ class DecoNavEnv(gym.Env):
         reward: Any = None,
         **options: Any,
     ):
-        self.core = NavCore(scenario, 1, seed=None, reward=reward, **options)
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self._options = dict(options, reward=reward)
+        #: The layout seed of the current core, on a site scenario (a layout per episode).
+        self.layout_seed: int | None = None
+        first = self.scenario
+        if first.site is not None:
+            first, self.layout_seed = episode_scenario(first, 0), 0
+        self.core = NavCore(first, 1, seed=None, **self._options)
         self.observation_space = self.core.single_observation_space
         self.action_space = self.core.single_action_space
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -71,8 +81,21 @@ class DecoNavEnv(gym.Env):
         """The underlying one-environment :class:`~deconav.sim.BatchSim`."""
         return self.core.sim
 
+    def load_layout(self, seed: int) -> None:
+        """On a site scenario, make episode ``seed``'s layout the current one (a new core;
+        controllers built on the old core must be rebuilt). Nothing on a fixed scenario."""
+        if self.scenario.site is None or seed == self.layout_seed:
+            return
+        self.core = NavCore(episode_scenario(self.scenario, seed), 1, seed=None, **self._options)
+        self.layout_seed = seed
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if self.scenario.site is not None:
+            # A new floor each episode: the seed's, or a training seed drawn here.
+            if seed is None:
+                seed = int(self.np_random.integers(HELD_OUT_SEED))
+            self.load_layout(seed)
         if seed is not None:
             self.core.sim.seed_env(0, seed)
         elif not self._seeded:

@@ -7,6 +7,7 @@ episode); per-episode controllers (scripted, planners) step a single env.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT, NavCore
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths, path_ratio, run_seeded_episodes
 from deconav.envs.nav_env import DecoNavEnv
 from deconav.envs.scenario import load_scenario
+from deconav.envs.sites import episode_scenario
 from deconav.errors import DecoNavError
 from deconav.evaluation.rollout import (
     OUTCOME_CODES,
@@ -124,7 +126,8 @@ def evaluate(
 
         policy = load_policy(controller)
         opts = policy.env_options()
-        policy.check_env(NavCore(scenario, 1, seed=0, **opts).obs_dim, scenario)
+        first = episode_scenario(load_scenario(scenario), seed)  # a site: its first layout
+        policy.check_env(NavCore(first, 1, seed=0, **opts).obs_dim, scenario)
         batch = run_seeded_episodes(scenario, policy.act_batch, seeds, max_batch, **opts)
     sc = load_scenario(scenario)  # once, for L* and the control period
     lstar = optimal_lengths(sc, batch)
@@ -169,13 +172,18 @@ def _run_one_by_one(
 
 def _start_controller(
     scenario: str, controller: str, shield: dict[str, Any] | None
-) -> tuple[DecoNavEnv, Any]:
+) -> tuple[DecoNavEnv, Any, Any]:
+    """The env, its controller and, on a site scenario (a layout per episode), how to build
+    the controller anew for each episode's layout (else None)."""
     env = DecoNavEnv(scenario, **controller_env_options(controller))
-    return env, make_controller(controller, env, shield)
+    remake = None
+    if env.scenario.site is not None:
+        remake = functools.partial(make_controller, controller, shield=shield)
+    return env, make_controller(controller, env, shield), remake
 
 
-_WORKER: tuple[DecoNavEnv, Any] | None = None
-"""A worker process's env and controller, for :func:`_run_seeds`."""
+_WORKER: tuple[DecoNavEnv, Any, Any] | None = None
+"""A worker process's env, controller and controller factory, for :func:`_run_seeds`."""
 
 
 def _start_worker(scenario: str, controller: str, shield: dict[str, Any] | None) -> None:
@@ -184,19 +192,25 @@ def _start_worker(scenario: str, controller: str, shield: dict[str, Any] | None)
 
 
 def _run_seeds(
-    seeds: range, started: tuple[DecoNavEnv, Any] | None = None
+    seeds: range, started: tuple[DecoNavEnv, Any, Any] | None = None
 ) -> tuple[list[tuple], int, int]:
     """Episodes ``seeds`` with ``started`` (env, controller), by default the worker's: rows of
     results, and how many of its steps the shield overrode and took (controllers are
     deterministic and reset per episode, so which process runs an episode does not change it)."""
-    env, ctrl = started or _WORKER
-    overrides, steps = getattr(ctrl, "overrides", 0), getattr(ctrl, "steps", 0)
+    env, ctrl, remake = started or _WORKER
+    overrides = steps = 0
     rows = []
     for s in seeds:
+        if remake is not None:  # a site scenario: this episode's layout, a controller on it
+            env.load_layout(s)
+            ctrl = remake(env)
+        before = getattr(ctrl, "overrides", 0), getattr(ctrl, "steps", 0)
         r = run_episode(env, ctrl, seed=s)
+        overrides += getattr(ctrl, "overrides", 0) - before[0]
+        steps += getattr(ctrl, "steps", 0) - before[1]
         rows.append((OUTCOME_CODES[r.outcome], r.steps, r.episode_return, r.path_length,
                      r.min_clearance, r.start, r.goal, r.smoothness))  # fmt: skip
-    return rows, getattr(ctrl, "overrides", 0) - overrides, getattr(ctrl, "steps", 0) - steps
+    return rows, overrides, steps
 
 
 def format_summary(s: dict[str, Any]) -> str:

@@ -183,6 +183,7 @@ def render_episode(
         raise DecoNavError(f"{out}: --out must end in .gif or .png")
     env_options = {**controller_env_options(controller), **env_options}
     env = DecoNavEnv(scenario, render_mode="rgb_array", **env_options)
+    env.load_layout(seed)  # a site scenario: the seed's own layout, before a planner reads it
     ctrl = make_controller(controller, env, shield)
     if out.suffix.lower() == ".png":
         result = run_episode(env, ctrl, seed=seed)
