@@ -7,6 +7,7 @@
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
     deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
+    deconav sites [--seed S] [--grid 4x4] --out x.png  contact sheet of generated floors
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
 file and field and exits with status 2.
@@ -236,6 +237,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
 
+def _cmd_sites(args: argparse.Namespace) -> int:
+    from deconav.evaluation.site_sheet import contact_sheet, parse_grid
+
+    grid = parse_grid(args.grid)
+    out = contact_sheet(args.scenario, args.seed, grid, args.out)
+    print(f"{out}: {grid[0] * grid[1]} layouts of {args.scenario}, seeds {args.seed}..")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="deconav",
@@ -322,6 +332,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", help="output directory (default out/reproduce-PROFILE)")
     rp.add_argument("--workers", type=int, default=2, help="parallel jobs (default 2)")
     rp.set_defaults(func=_cmd_reproduce)
+
+    st = sub.add_parser("sites", help="contact sheet of a site scenario's layouts (PNG)")
+    st.add_argument(
+        "--scenario", default="site-dynamic", help="site scenario (default site-dynamic)"
+    )
+    st.add_argument("--seed", type=int, default=0, help="first layout seed (default 0)")
+    st.add_argument("--grid", default="4x4", help="COLSxROWS layouts (default 4x4)")
+    st.add_argument("--out", required=True, help="output PNG")
+    st.set_defaults(func=_cmd_sites)
 
     b = sub.add_parser("bench", help="measure speed")
     b.add_argument(

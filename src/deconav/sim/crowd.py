@@ -26,8 +26,9 @@ from deconav.sim.geodesic import GeodesicField
 from deconav.sim.grid import OccupancyGrid
 from deconav.sim.world import DiscSpec
 
-ROUTE_MARGIN = 0.05
-"""Routes keep this much more than a disc's radius from the static map (m)."""
+ROUTE_MARGIN_CELLS = 3
+"""Routes keep this many cells more than a disc's radius from the static map: the legs are
+checked with 1.5 cells to spare (:meth:`_Router.clear`)."""
 
 
 @dataclass
@@ -55,7 +56,7 @@ class CrowdParams:
     work_spots: tuple[int, int] = (2, 3)
     pause: tuple[float, float] = (2.0, 10.0)
     carts: tuple[int, int] = (0, 0)
-    cart_radius: float = 0.3
+    cart_radius: float = 0.25
     cart_speed: tuple[float, float] = (0.1, 0.25)
     drops: tuple[int, int] = (0, 0)
     drop_radius: tuple[float, float] = (0.2, 0.3)
@@ -135,8 +136,8 @@ class _Router:
 
     def __init__(self, grid: OccupancyGrid, radius: float):
         self.grid, self.radius = grid, radius
-        keep = radius + ROUTE_MARGIN
-        self.field = GeodesicField(grid, keep, resolution=max(0.1, grid.resolution))
+        keep = radius + ROUTE_MARGIN_CELLS * grid.resolution
+        self.field = GeodesicField(grid, keep)  # on the map's own cells
         clear = grid.clearance
         labels, n = ndimage.label(clear >= keep)
         main = labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:])) if n else labels > 0
@@ -147,7 +148,9 @@ class _Router:
     def point(self, cell: int) -> tuple[float, float]:
         g = self.grid
         r, c = divmod(cell, g.shape[1])
-        return (g.origin[0] + (c + 0.5) * g.resolution, g.origin[1] + (r + 0.5) * g.resolution)
+        return _rounded(
+            g.origin[0] + (c + 0.5) * g.resolution, g.origin[1] + (r + 0.5) * g.resolution
+        )
 
     def loop(self, rng, k: int, pause, dt: float, far: bool) -> list[tuple[float, float]]:
         """A closed route over ``k`` spots with a pause at each; empty if none was found."""
@@ -169,7 +172,7 @@ class _Router:
                 return []
             stay = max(1, int(round(rng.uniform(*pause) / dt)))
             route += [a] * stay + legs
-        return [(round(x, 4), round(y, 4)) for x, y in route]
+        return route
 
     def leg(self, a, b) -> list[tuple[float, float]] | None:
         """The corners of the shortest route from ``a`` to ``b`` (without ``a`` and ``b``)."""
@@ -190,28 +193,40 @@ class _Router:
             if d[nr, nc] >= d[r, c]:
                 return None
             r, c = nr, nc
-            path.append((f.X[r, c], f.Y[r, c]))
+            path.append(_rounded(f.X[r, c], f.Y[r, c]))
         path.append(b)
-        # Straighten: from each corner, jump to the farthest point in plain sight.
+        # Straighten: from each corner, jump ahead along the path as far as it stays in plain
+        # sight (doubling, then halving the jump: a few checks per corner).
         out, i = [], 0
         while i < len(path) - 1:
-            j = len(path) - 1
-            while j > i + 1 and not self.clear(path[i], path[j]):
-                j -= 1
-            if not self.clear(path[i], path[j]):
+            if not self.clear(path[i], path[i + 1]):
                 return None
-            out.append(path[j])
-            i = j
+            good, step = i + 1, 1
+            while good + step < len(path) and self.clear(path[i], path[good + step]):
+                good, step = good + step, 2 * step
+            while step > 1:
+                step //= 2
+                if good + step < len(path) and self.clear(path[i], path[good + step]):
+                    good += step
+            out.append(path[good])
+            i = good
         return [(float(x), float(y)) for x, y in out[:-1]]
 
     def clear(self, a, b) -> bool:
         """The disc can travel straight from ``a`` to ``b`` (sampled every half cell, as the
         scenario loader checks patrol routes)."""
         g = self.grid
-        n = max(2, int(math.dist(a, b) / (0.5 * g.resolution)))
-        t = np.linspace(0.0, 1.0, n + 1)
-        r, c = g.world_to_cell(a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t)
+        n = max(2, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.5 * g.resolution)))
+        k = np.arange(n + 1)
+        r, c = g.world_to_cell(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
         inside = (r >= 0) & (r < g.shape[0]) & (c >= 0) & (c < g.shape[1])
         if not inside.all():
             return False
-        return bool((g.clearance[r, c] >= self.radius).all())
+        # 1.5 cells to spare: a sample on a cell boundary may fall in any neighbour of its
+        # cell, whose clearance can be a diagonal (1.41 cells) less.
+        return bool((g.clearance[r, c] >= self.radius + 1.5 * g.resolution).all())
+
+
+def _rounded(x: float, y: float) -> tuple[float, float]:
+    """Waypoints as they are written and checked: 4 decimals (0.1 mm)."""
+    return (round(float(x), 4), round(float(y), 4))
