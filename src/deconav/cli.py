@@ -241,8 +241,10 @@ def _cmd_sites(args: argparse.Namespace) -> int:
     from deconav.evaluation.site_sheet import contact_sheet, parse_grid
 
     grid = parse_grid(args.grid)
-    out = contact_sheet(args.scenario, args.seed, grid, args.out)
-    print(f"{out}: {grid[0] * grid[1]} layouts of {args.scenario}, seeds {args.seed}..")
+    out, ms = contact_sheet(args.scenario, args.seed, grid, args.out)
+    n = grid[0] * grid[1]
+    print(f"{out}: {n} layouts of {args.scenario}, seeds {args.seed}..{args.seed + n - 1}; "
+          f"median {ms:.0f} ms of CPU to generate one")  # fmt: skip
     return 0
 
 

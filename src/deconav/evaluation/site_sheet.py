@@ -8,6 +8,7 @@ spots as dots.
 from __future__ import annotations
 
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,7 @@ def contact_sheet(
     grid: tuple[int, int] = (4, 4),
     out: str | Path = "sites.png",
     cell_px: int = 300,
-) -> Path:
+) -> tuple[Path, float]:
     """Draw the layouts of seeds ``seed .. seed + cols * rows - 1`` of ``scenario`` into the
     PNG ``out``.
 
@@ -44,6 +45,8 @@ def contact_sheet(
         grid: ``(columns, rows)`` of the sheet.
         out: the PNG file to write.
         cell_px: edge of one layout's picture in pixels.
+
+    Returns the PNG's path and the median CPU time to generate one layout (ms).
     """
     out = Path(out)
     if out.suffix.lower() != ".png":
@@ -63,7 +66,11 @@ def contact_sheet(
     import matplotlib.pyplot as plt
 
     cols, rows = grid
-    layouts = [episode_scenario(sc, seed + k) for k in range(cols * rows)]
+    layouts, times = [], []
+    for k in range(cols * rows):
+        t0 = time.process_time()  # CPU time: a busy host shares the cores
+        layouts.append(episode_scenario(sc, seed + k))
+        times.append(time.process_time() - t0)
     half = max(max(abs(v) for v in e.world.grid.extent) for e in layouts)
     dpi = 100
     fig, axes = plt.subplots(rows, cols, figsize=(cols * cell_px / dpi, rows * cell_px / dpi),
@@ -77,7 +84,7 @@ def contact_sheet(
     fig.tight_layout()
     fig.savefig(out)
     plt.close(fig)
-    return out
+    return out, 1e3 * float(np.median(times))
 
 
 def _draw_layout(ax, e, half: float) -> None:

@@ -77,7 +77,8 @@ class ClutterParams:
 
     def check(self, source: str | None, robot_radius: float, section: str = "clutter") -> None:
         """Raise :class:`ConfigError` naming ``source`` and the field for impossible values."""
-        _check_ranges(self, source, section)
+        _check_ranges(self, source, section, (*self.MEAN_AREA, "partial_walls", "against_wall",
+                                               "max_cover", "max_cut_off"))  # fmt: skip
         for name in ("against_wall", "max_cover", "max_cut_off"):
             if getattr(self, name) > 1:
                 raise ConfigError(source, f"{section}.{name}", "a share: need 0 <= value <= 1")

@@ -80,7 +80,7 @@ class FloorParams:
         """Raise :class:`ConfigError` naming ``source`` and the field for a floor that cannot
         be drawn, or could not be driven by a robot of ``robot_radius`` with passages of at
         least ``narrowest`` m."""
-        _check_ranges(self, source, section)
+        _check_ranges(self, source, section, ("split_prob", "corridor_prob", "column_prob"))
         f = f"{section}."
         jamb = 2 * self.resolution
         if self.size[1] > MAX_SIDE:
@@ -116,8 +116,9 @@ class FloorParams:
                 raise ConfigError(source, f + name, "a probability: need 0 <= value <= 1")
 
 
-def _check_ranges(params, source: str | None, section: str) -> None:
-    """Every number positive (probabilities: non-negative), every range ``low <= high``."""
+def _check_ranges(params, source: str | None, section: str, zero_ok: tuple[str, ...] = ()) -> None:
+    """Every number positive (those named in ``zero_ok``: non-negative), every range
+    ``low <= high``."""
     for fl in fields(params):
         v = getattr(params, fl.name)
         where = f"{section}.{fl.name}"
@@ -127,7 +128,7 @@ def _check_ranges(params, source: str | None, section: str) -> None:
         for x in values:
             if not (isinstance(x, (int, float)) and math.isfinite(x)):
                 raise ConfigError(source, where, f"expected a finite number, got {x!r}")
-            if x < 0 or (x == 0 and not fl.name.endswith(("_prob", "_share"))):
+            if x < 0 or (x == 0 and fl.name not in zero_ok):
                 raise ConfigError(source, where, f"must be positive, got {x!r}")
 
 
