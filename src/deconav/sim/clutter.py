@@ -18,9 +18,9 @@ the robot's collision radius, ``w`` :attr:`ClutterParams.narrowest_passage`):
   Episodes start and end in the largest piece (:class:`~deconav.sim.BatchSim`), so every
   episode can be solved. Material that drops mid-episode counts as clutter for both checks.
 
-A draw that fails a check is repaired (the items next to new narrow cells are taken away) and,
-if still cut off, redrawn from the next attempt's stream; after ``MAX_ATTEMPTS`` the floor has
-no clutter (never seen in the tests' thousands of floors).
+A draw that fails a check is repaired (the items next to new narrow cells, then those round
+cut-off pockets, are taken away) and, if that does not do, redrawn from the next attempt's
+stream; after ``MAX_ATTEMPTS`` the floor has no clutter.
 """
 
 from __future__ import annotations
@@ -59,13 +59,13 @@ class ClutterParams:
         max_cut_off: share of the drivable floor clutter may cut off as pockets.
     """
 
-    pallets: float = 0.035
-    stacks: float = 0.025
-    sheets: float = 0.035
-    scaffolds: float = 0.01
-    buckets: float = 0.05
-    drums: float = 0.02
-    partial_walls: float = 0.5
+    pallets: float = 0.05
+    stacks: float = 0.035
+    sheets: float = 0.05
+    scaffolds: float = 0.015
+    buckets: float = 0.07
+    drums: float = 0.03
+    partial_walls: float = 0.6
     against_wall: float = 0.6
     narrowest_passage: float = 0.7
     max_cover: float = 0.3
@@ -192,22 +192,24 @@ def narrow_cells(grid: OccupancyGrid, robot_radius: float, width: float) -> np.n
     return free_width(grid, robot_radius, width) < width
 
 
-def cut_off_share(plan: Plan, grid: OccupancyGrid) -> float:
-    """Share of the plan's main drivable part that is drivable on ``grid`` but outside its
-    largest drivable piece (4-connected): what clutter cut off."""
+def cut_off(plan: Plan, grid: OccupancyGrid) -> tuple[float, np.ndarray]:
+    """What clutter cut off on ``grid``: the share of the plan's main drivable part that is
+    drivable but outside the largest drivable piece (4-connected), and those cells. A room of
+    the plan with most of its drivable cells outside the piece counts as all cut off (1.0)."""
     drivable = (grid.clearance >= plan.robot_radius) & plan.main
     labels, n = ndimage.label(drivable)
     total = int(drivable.sum())
     if n == 0 or total == 0:
-        return 1.0
-    biggest = int(np.bincount(labels.ravel())[1:].max())
-    share = 1.0 - biggest / total
-    main = labels == 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+        return 1.0, drivable
+    sizes = np.bincount(labels.ravel())[1:]
+    main = labels == 1 + int(np.argmax(sizes))
+    pockets = drivable & ~main
+    share = 1.0 - int(sizes.max()) / total
     for room in plan.room_cells:  # no room may be cut off (most of it in the main piece)
         inside = drivable[room]
         if inside.any() and main[room].sum() < 0.5 * inside.sum():
-            return 1.0
-    return share
+            share = 1.0
+    return share, pockets
 
 
 # --------------------------------------------------------------------------------------------
@@ -433,6 +435,27 @@ class _Layout:
             gap = min(gap, float(self.dist[win][m].min()) - self.res)
         return gap
 
+    def makes_narrow(self, cells) -> bool:
+        """Whether an item touching what is placed makes a cell narrow: :func:`narrow_cells`
+        in a window reaching the narrowest passage round the item, exact within it (fake
+        obstacles off the window are farther than that)."""
+        r0, c0, m = cells
+        rows, cols = self.occ.shape
+        reach, pad = self.pad, 2 * self.pad
+        e0, f0 = max(0, r0 - pad), max(0, c0 - pad)
+        e1, f1 = min(rows, r0 + m.shape[0] + pad), min(cols, c0 + m.shape[1] + pad)
+        occ = self.occ[e0:e1, f0:f1].copy()
+        occ[r0 - e0 : r0 - e0 + m.shape[0], c0 - f0 : c0 - f0 + m.shape[1]] |= m
+        g = self.plan.grid
+        win = OccupancyGrid(
+            occ, self.res, (g.origin[0] + f0 * self.res, g.origin[1] + e0 * self.res)
+        )
+        narrow = narrow_cells(win, self.plan.robot_radius, self.plan.narrowest)
+        i0, j0 = max(0, r0 - reach) - e0, max(0, c0 - reach) - f0
+        i1, j1 = min(rows, r0 + m.shape[0] + reach) - e0, min(cols, c0 + m.shape[1] + reach) - f0
+        inner = narrow[i0:i1, j0:j1] & ~self.plan.narrow[e0 + i0 : e0 + i1, f0 + j0 : f0 + j1]
+        return bool(inner.any())
+
     def add(self, cells) -> None:
         rows, cols = self.occ.shape
         for r0, c0, m in cells:
@@ -447,8 +470,8 @@ class _Layout:
 
 def _draw_items(rng, plan: Plan, cp: ClutterParams, drop_radii) -> tuple[list[Item], list[Item]]:
     """Place the floor's items one by one: each is accepted if its gap to everything placed is
-    either closed to the robot or at least the narrowest passage (free-standing rotated items
-    and dropped material: at least the narrowest passage)."""
+    at least the narrowest passage, or closed to the robot and no cell round it narrow
+    (free-standing rotated items and dropped material: the first only)."""
     w, res = cp.narrowest_passage, plan.grid.resolution
     closed = 2 * plan.robot_radius - 2 * res
     make = {
@@ -477,6 +500,8 @@ def _draw_items(rng, plan: Plan, cp: ClutterParams, drop_radii) -> tuple[list[It
             if gap is None or not (gap >= w + 0.5 * res or (touch and gap <= closed)):
                 continue
             item = Item(kind, shapes, _merge_cells(cells))
+            if gap < w and layout.makes_narrow(item.cells):
+                continue
             layout.add([item.cells])
             (drops if kind == "drop" else items).append(item)
             break
@@ -509,22 +534,39 @@ def new_narrow(plan: Plan, grid: OccupancyGrid) -> np.ndarray:
     return narrow_cells(grid, plan.robot_radius, plan.narrowest) & ~plan.narrow
 
 
-def _repair(plan: Plan, items: list[Item], drops: list[Item]) -> tuple[list[Item], list[Item]]:
-    """Take away the items next to cells they made narrow, until there are none."""
-    reach = plan.narrowest - plan.robot_radius + plan.grid.resolution
+def _touching(items: list[Item], cells: np.ndarray, reach: float, res: float) -> list[Item]:
+    """The items within ``reach`` (m) of any of ``cells``."""
+    near = ndimage.distance_transform_edt(~cells) * res <= reach
+    out = []
+    for it in items:
+        r0, c0, m = it.cells
+        if (near[r0 : r0 + m.shape[0], c0 : c0 + m.shape[1]] & m).any():
+            out.append(it)
+    return out
+
+
+def _repair(
+    plan: Plan, cp: ClutterParams, items: list[Item], drops: list[Item]
+) -> tuple[list[Item], list[Item]]:
+    """Take away the items next to cells they made narrow, and those round pockets they cut
+    off (beyond ``max_cut_off``), until neither is left."""
+    res = plan.grid.resolution
     for _ in range(12):
         both = items + drops
-        bad = new_narrow(plan, compose(plan.grid, both))
-        if not bad.any():
+        grid = compose(plan.grid, both)
+        bad = new_narrow(plan, grid)
+        if bad.any():
+            gone = _touching(both, bad, plan.narrowest - plan.robot_radius + res, res)
+        else:
+            share, pockets = cut_off(plan, grid)
+            if share <= cp.max_cut_off:
+                break
+            gone = _touching(both, pockets, plan.robot_radius + 2 * res, res)
+        if not gone:
             break
-        near = ndimage.distance_transform_edt(~bad) * plan.grid.resolution <= reach
-        keep = []
-        for it in both:
-            r0, c0, m = it.cells
-            if not (near[r0 : r0 + m.shape[0], c0 : c0 + m.shape[1]] & m).any():
-                keep.append(it)
-        items = [it for it in keep if it.kind != "drop"]
-        drops = [it for it in keep if it.kind == "drop"]
+        gone_ids = {id(it) for it in gone}
+        items = [it for it in items if id(it) not in gone_ids]
+        drops = [it for it in drops if id(it) not in gone_ids]
     return items, drops
 
 
@@ -536,12 +578,13 @@ def lay_clutter(
     the layer passes both checks of this module's docstring."""
     for attempt in range(MAX_ATTEMPTS):
         rng = layer_rng(seed, CLUTTER_TAG, attempt)
-        items, drops = _repair(plan, *_draw_items(rng, plan, cp, drop_radii))
+        items, drops = _repair(plan, cp, *_draw_items(rng, plan, cp, drop_radii))
         grid = compose(plan.grid, items)
         worst = compose(plan.grid, items + drops)
         if (
-            cut_off_share(plan, grid) <= cp.max_cut_off
-            and cut_off_share(plan, worst) <= cp.max_cut_off
+            cut_off(plan, grid)[0] <= cp.max_cut_off
+            and cut_off(plan, worst)[0] <= cp.max_cut_off
+            and not new_narrow(plan, worst).any()
             and not (drops and new_narrow(plan, grid).any())
         ):
             return ClutterLayer(grid, items, drops, attempt)
