@@ -3,6 +3,7 @@ deterministic per seed, structural invariants, per-episode layouts, bad paramete
 
 from __future__ import annotations
 
+import hashlib
 import math
 import subprocess
 import sys
@@ -13,6 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from deconav.envs import sites
 from deconav.envs.scenario import _check_patrols, load_scenario
 from deconav.envs.sites import HELD_OUT_SEED, check_training_seeds, episode_scenario, layout_of
 from deconav.errors import DecoNavError
@@ -109,15 +111,29 @@ def test_the_checks_catch_a_narrow_gap_and_spare_room_corners():
     assert narrow_cells(floor(*posts), R, W).any()
 
 
-def test_same_seed_same_floor_in_any_order(dynamic):
+def _digest(layout) -> str:
+    parts = [layout.grid.occupied.tobytes(), layout.plan.occupied.tobytes(), repr(layout.discs)]
+    return hashlib.sha256(
+        b"".join(p if isinstance(p, bytes) else p.encode() for p in parts)
+    ).hexdigest()
+
+
+def test_same_seed_same_floor_in_any_order_and_process(dynamic):
     seeds = [3, HELD_OUT_SEED + 5, 17]
     first = [layout_of(dynamic, s) for s in seeds]
+    sites._RECENT.clear()  # no reuse: draw them again, in the other order
     again = [layout_of(dynamic, s) for s in reversed(seeds)][::-1]
     for a, b in zip(first, again, strict=True):
-        assert a.grid.occupied.tobytes() == b.grid.occupied.tobytes()
-        assert a.plan.occupied.tobytes() == b.plan.occupied.tobytes()
-        assert a.discs == b.discs
+        assert a is not b and _digest(a) == _digest(b)
     assert first[0].grid.occupied.tobytes() != first[2].grid.occupied.tobytes()
+    code = (
+        "from deconav.envs.scenario import load_scenario; from deconav.envs.sites import layout_of;"
+        "import tests.test_sites as t; sc = load_scenario('site-dynamic');"
+        "layout_of(sc, 99); print(t._digest(layout_of(sc, 17)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).parent.parent)  # fmt: skip
+    assert out.stdout.strip() == _digest(first[2])
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 5, 11, 1_000_000_001])

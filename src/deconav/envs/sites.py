@@ -11,6 +11,7 @@ out for testing: training must stay below (:func:`check_training_seeds`).
 from __future__ import annotations
 
 import dataclasses
+from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -118,12 +119,23 @@ def user_plan(scenario) -> Plan:
     return cached
 
 
+_RECENT: OrderedDict = OrderedDict()
+RECENT_LAYOUTS = 8
+"""Layouts kept for reuse: a scenario's preview, an episode's env and its report use one."""
+
+
 def layout_of(scenario, seed: int) -> SiteLayout:
-    """The layout of episode ``seed`` of a site scenario."""
+    """The layout of episode ``seed`` of a site scenario (the last few are kept)."""
     seed = check_episode_seed(seed)
     w, recipe = scenario.world, scenario.site
     plan = None if recipe.floor is not None else user_plan(scenario)
-    return site_layout(seed, recipe, w.robot.collision_radius, w.episode.dt, plan=plan)
+    key = (repr(recipe), w.robot.collision_radius, w.episode.dt, id(plan), seed)
+    if key not in _RECENT:
+        _RECENT[key] = site_layout(seed, recipe, w.robot.collision_radius, w.episode.dt, plan=plan)
+        if len(_RECENT) > RECENT_LAYOUTS:
+            _RECENT.popitem(last=False)
+    _RECENT.move_to_end(key)
+    return _RECENT[key]
 
 
 def episode_scenario(scenario, seed: int):
@@ -142,7 +154,10 @@ def episode_scenario(scenario, seed: int):
 
 def preview(recipe: SiteRecipe, robot: RobotSpec, dt: float) -> SiteLayout:
     """The layout a generated scenario shows when no seed is given (seed 0)."""
-    return site_layout(0, recipe, robot.collision_radius, dt)
+    key = (repr(recipe), robot.collision_radius, dt, id(None), 0)
+    if key not in _RECENT:
+        _RECENT[key] = site_layout(0, recipe, robot.collision_radius, dt)
+    return _RECENT[key]
 
 
 def is_site(scenario) -> bool:
