@@ -196,6 +196,22 @@ def test_stamped_items_are_the_loaders_cells():
         assert (full == shape_mask(g, shape)).all()
 
 
+def test_clutter_on_a_map_server_file(tmp_path):
+    from deconav.sim.grid import load_map_server, save_map_server
+    from deconav.sim.layout import clutter_on
+
+    env2 = load_scenario("env2-static").world.grid
+    path = save_map_server(env2, tmp_path / "room.yaml")
+    grid = load_map_server(path)
+    lay = clutter_on(grid, 4)
+    assert (lay.plan.occupied == grid.occupied).all() and lay.items
+    assert not (narrow_cells(lay.grid, R, W) & ~Plan(grid, R, W).narrow).any()
+    (tmp_path / "site.yaml").write_text("name: mine\nmap: {map_server: room.yaml}\nclutter: {}\n")
+    sc = load_scenario(tmp_path / "site.yaml")
+    assert sc.site is not None and sc.site.floor is None
+    assert (episode_scenario(sc, 4).world.grid.occupied == lay.grid.occupied).all()
+
+
 def test_clutter_on_a_users_plan():
     sc = load_scenario("floor20-construction")
     base = load_scenario("floor20-static").world.grid
@@ -246,19 +262,29 @@ BAD = [
 
 
 @pytest.mark.parametrize(("text", "field"), BAD)
-def test_bad_generator_parameters_are_one_line_naming_file_and_field(tmp_path, text, field):
+def test_bad_generator_parameters_are_one_line_naming_file_and_field(tmp_path, capsys, text, field):
+    from deconav.cli import main
+
     path = tmp_path / "bad.yaml"
     path.write_text(f"name: bad\n{text}\n")
     with pytest.raises(DecoNavError, match=field.replace(".", r"\.")):
         load_scenario(path)
-    if field == "map.door_width":  # and through the command line: exit 2, one line
-        proc = subprocess.run(
-            [sys.executable, "-m", "deconav.cli", "sites", "--scenario", str(path), "--out",
-             str(tmp_path / "x.png")], capture_output=True, text=True, check=False,
-        )  # fmt: skip
-        assert proc.returncode == 2
-        lines = proc.stderr.strip().splitlines()
-        assert len(lines) == 1 and str(path) in lines[0] and field in lines[0]
+    # Through the command line: exit 2, one line naming the file and the field.
+    assert main(["eval", str(path), "goal-seeker", "--episodes", "1"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and field in lines[0]
+
+
+def test_bad_parameters_through_the_installed_command(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\nmap: {generator: site, door_width: [0.8, 2.5]}\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "deconav.cli", "sites", "--scenario", str(path), "--out",
+         str(tmp_path / "x.png")], capture_output=True, text=True, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and "map.door_width" in lines[0]
 
 
 def test_contact_sheet(tmp_path):

@@ -114,3 +114,28 @@ def site_layout(
     return SiteLayout(
         seed, plan.grid, layer.grid, layer.items, layer.drops, discs, structure, layer.attempt
     )
+
+
+def clutter_on(
+    grid: OccupancyGrid,
+    seed: int,
+    clutter: ClutterParams | None = None,
+    crowd: CrowdParams | None = None,
+    robot_radius: float = 0.2,
+    dt: float = 0.2,
+) -> SiteLayout:
+    """A user's own plan as it looks during construction: ``grid`` (a map_server map, a
+    scenario's map) with the clutter layer and, if given, the moving layer of ``seed``.
+
+    Args:
+        grid: the plan; it is kept as given (``SiteLayout.plan``).
+        seed: the layout seed (a whole number >= 0).
+        clutter: the clutter layer's parameters (None: the defaults).
+        crowd: the moving layer's parameters (None: no workers, carts or drops).
+        robot_radius: the robot's collision radius, for the checks.
+        dt: the control period, for the workers' pauses.
+    """
+    recipe = SiteRecipe(None, clutter or ClutterParams(), crowd)
+    recipe.check(None, robot_radius)
+    plan = Plan(grid, robot_radius, recipe.narrowest)
+    return site_layout(int(seed), recipe, robot_radius, dt, plan=plan)
