@@ -573,9 +573,16 @@ def _repair(
 def lay_clutter(
     plan: Plan, seed: int, cp: ClutterParams, drop_radii: tuple[float, ...] = ()
 ) -> ClutterLayer:
-    """Clutter of floor ``seed`` on ``plan`` (parameters checked by
-    :meth:`ClutterParams.check`), with discs of ``drop_radii`` for material dropped mid-episode;
-    the layer passes both checks of this module's docstring."""
+    """The clutter of floor ``seed`` on ``plan``, passing both checks of this module's
+    docstring.
+
+    Args:
+        plan: the prepared plan (a generated structure or a user's map).
+        seed: the layout seed; the draws come from ``layer_rng(seed, CLUTTER_TAG, attempt)``.
+        cp: the layer's parameters, checked with :meth:`ClutterParams.check`.
+        drop_radii: one disc of each radius is placed for material dropped mid-episode
+            (counted as clutter by the checks, left out of the layer's grid).
+    """
     for attempt in range(MAX_ATTEMPTS):
         rng = layer_rng(seed, CLUTTER_TAG, attempt)
         items, drops = _repair(plan, cp, *_draw_items(rng, plan, cp, drop_radii))

@@ -68,7 +68,8 @@ def prepare_plan(
     robot_radius: float,
     user_plan: OccupancyGrid | None = None,
 ) -> tuple[Plan, Structure | None]:
-    """The plan of floor ``seed``: its generated structure, or ``user_plan`` as given."""
+    """The plan of floor ``seed`` prepared for clutter, and its structure: the generated one
+    (doors kept clear of clutter), or ``user_plan`` as given (structure None)."""
     narrowest = recipe.narrowest
     if recipe.floor is None:
         if user_plan is None:
@@ -93,9 +94,18 @@ def site_layout(
     user_plan: OccupancyGrid | None = None,
     plan: Plan | None = None,
 ) -> SiteLayout:
-    """Floor ``seed`` of ``recipe`` (checked with :meth:`SiteRecipe.check`): bitwise the same
-    for the same arguments, whatever was drawn before. ``plan`` is the prepared user plan, if
-    at hand (it is the same for every seed)."""
+    """Floor ``seed`` of ``recipe``: bitwise the same for the same arguments, whatever was
+    drawn before.
+
+    Args:
+        seed: the layout seed (the episode seed), a whole number >= 0.
+        recipe: the layers' parameters, checked with :meth:`SiteRecipe.check`.
+        robot_radius: the robot's collision radius (drivable: clearance at least this).
+        dt: the control period, for the workers' pauses (s).
+        user_plan: the plan when the recipe has no ``floor`` (a user's map).
+        plan: ``user_plan`` prepared with :class:`~deconav.sim.clutter.Plan`, if at hand (the
+            same for every seed, so worth keeping).
+    """
     structure = None
     if plan is None:
         plan, structure = prepare_plan(recipe, seed, robot_radius, user_plan)
