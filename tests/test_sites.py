@@ -35,15 +35,19 @@ def dynamic():
 
 
 def _runs_narrow(occ: np.ndarray, res: float, lo: float, hi: float) -> np.ndarray:
-    """Cells in a free run along a row or a column (obstacle to obstacle, off the map counts
-    as obstacle) of length in [lo, hi): an independent, axis-aligned free-width test."""
+    """Cells in a free run along a row or a column of length in [lo, hi) between two faces
+    that face each other: an independent, axis-aligned test of the free width (the obstacle
+    cell at each end and its two neighbours across the run are occupied, so a slanted edge or
+    a disc's rim ending a run does not count; off the map counts as occupied)."""
     out = np.zeros_like(occ)
     for a, transpose in ((occ, False), (occ.T, True)):
+        p = np.pad(a, 1, constant_values=True)
         mark = np.zeros_like(a)
         for i, row in enumerate(a):
             edges = np.flatnonzero(np.diff(np.r_[True, row, True].astype(np.int8)))
             for s, e in zip(edges[::2], edges[1::2], strict=True):
-                if lo <= (e - s) * res < hi:
+                faces = p[i : i + 3, s].all() and p[i : i + 3, e + 1].all()
+                if faces and lo <= (e - s) * res < hi:
                     mark[i, s:e] = True
         out |= mark.T if transpose else mark
     return out
