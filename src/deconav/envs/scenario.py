@@ -65,6 +65,8 @@ _SECTIONS = {
     "moving_obstacles",
     "reward",
     "rooms",
+    "clutter",  # the clutter and crowd layers of a site, see deconav.envs.sites
+    "crowd",
 }
 
 
@@ -79,6 +81,19 @@ class Scenario:
     source: str = ""
     raw: dict = field(default_factory=dict, repr=False)
     rooms: list[Room] = field(default_factory=list)
+    site: Any = None
+    """A :class:`~deconav.sim.layout.SiteRecipe` if the layout is drawn per episode seed
+    (``map: {generator: site}``, ``clutter:``, ``crowd:``); then ``world`` is only a preview
+    and :func:`deconav.envs.sites.episode_scenario` gives an episode's own scenario."""
+    plan: OccupancyGrid | None = field(default=None, repr=False)
+    """The known plan (structure only, no clutter) where it differs from ``world.grid``."""
+    layout: Any = field(default=None, repr=False)
+    """The :class:`~deconav.sim.layout.SiteLayout` an episode's scenario was made from."""
+
+    @property
+    def known_plan(self) -> OccupancyGrid:
+        """What the robot may know of the map: the plan without clutter."""
+        return self.plan if self.plan is not None else self.world.grid
 
 
 @dataclass
@@ -364,9 +379,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     Every value is checked (types, ranges, the limits of :mod:`deconav.sim.limits`), and so is
     the world as a whole (:func:`~deconav.sim.placement.placement`: clear, reachable starts and
     goals far enough apart); a problem is a :class:`ConfigError` naming the file and field."""
+    from deconav.envs import sites  # generated floors and clutter layers
+
     path = resolve(name_or_path)
     raw = _load_raw(path)
     robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
+    _check_positive(path, "robot", robot, ("collision_radius",))
+    recipe = sites.site_recipe(raw, path, robot)
+    generated = recipe is not None and recipe.floor is not None
+    grid = None if generated else _grid(raw.get("map"), path)
     lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
     ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
     if ep_raw is None and raw.get("episode") is not None:
@@ -378,7 +399,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     episode = _fill(EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals)
     discs = _discs(raw.get("moving_obstacles"), path)
     _check_ranges(path, robot, lidar, episode, discs)
-    grid = _grid(raw.get("map"), path)  # after the cheap checks: rasterising takes a while
+    recipe = sites.site_recipe(raw, path, robot)
+    generated = recipe is not None and recipe.floor is not None
+    # after the cheap checks: rasterising takes a while
+    grid = None if generated else _grid(raw.get("map"), path)
+    plan = grid
+    if generated:
+        if any(d.motion == "patrol" for d in discs):
+            raise ConfigError(path, "moving_obstacles", "patrol routes need a fixed map; on a "
+                              "generated floor use the crowd section's workers")  # fmt: skip
+        shown = sites.preview(recipe, robot, episode.dt)
+        grid, plan, discs = shown.grid, shown.plan, discs + shown.discs
     _check_patrols(grid, discs, path)
     world = WorldSpec(grid, robot, lidar, episode, discs)
     try:
@@ -395,6 +426,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         source=str(path),
         raw=raw,
         rooms=rooms,
+        site=recipe,
+        plan=plan if recipe is not None else None,
     )
 
 
