@@ -384,10 +384,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     path = resolve(name_or_path)
     raw = _load_raw(path)
     robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
-    _check_positive(path, "robot", robot, ("collision_radius",))
-    recipe = sites.site_recipe(raw, path, robot)
-    generated = recipe is not None and recipe.floor is not None
-    grid = None if generated else _grid(raw.get("map"), path)
     lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
     ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
     if ep_raw is None and raw.get("episode") is not None:
