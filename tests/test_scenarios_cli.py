@@ -167,9 +167,7 @@ def test_help_names_every_registered_controller(command, capsys, monkeypatch):
     from deconav.evaluation import rollout
 
     monkeypatch.setitem(rollout.CONTROLLERS, "zz-new-planner", rollout.CONTROLLERS["astar"])
-    with pytest.raises(SystemExit) as exit_:
-        main([command, "-h"])
-    assert exit_.value.code == 0
+    assert main([command, "-h"]) == 0
     text = " ".join(capsys.readouterr().out.split())  # argparse wraps long help lines
     text = re.sub(r"- ", "-", text)  # ... and may wrap at a hyphen
     for name in rollout.CONTROLLERS:
