@@ -23,8 +23,7 @@ from numba import njit
 
 from deconav.agents.policy import load_policy
 from deconav.envs.core import COLLISION, RUNNING, SUCCESS, NavCore
-from deconav.envs.lookahead import _arc_step
-from deconav.sim.kernels import _clearance_at
+from deconav.sim.kernels import clearance_at, unicycle_step
 
 _STATE = ("pose", "vel", "steps", "rng", "disc_pos", "disc_vel", "disc_wp_idx", "disc_active",
           "disc_appear", "disc_speed")  # fmt: skip
@@ -45,9 +44,9 @@ def _survival_true(rows, pose, vel, actions, horizon, switch, dt, v_max, w_max, 
                 survived = 0
                 for t in range(1, horizon + 1):
                     u = a if t == 1 else c
-                    x, y, th, v, w = _arc_step(x, y, th, v, w, actions[u, 0], actions[u, 1], dt,
+                    x, y, th, v, w = unicycle_step(x, y, th, v, w, actions[u, 0], actions[u, 1], dt,
                                                v_max, w_max, dv_max, dw_max)  # fmt: skip
-                    gap = _clearance_at(clear, ox, oy, inv_res, x, y)
+                    gap = clearance_at(clear, ox, oy, inv_res, x, y)
                     for m in range(fut.shape[2]):
                         if fut_active[t - 1, i, m]:
                             d = np.hypot(x - fut[t - 1, i, m, 0], y - fut[t - 1, i, m, 1])

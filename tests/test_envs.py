@@ -395,7 +395,7 @@ def _survival_reference(core, k, reflect):
     the steps clear of the map and of every tracked disc on its prediction (survived) and on its
     turn-back set (survived_back, a prefix of the same steps); the best of each over the
     continuations."""
-    from deconav.sim.kernels import _bounce, _clearance_at, _unicycle_step
+    from deconav.sim.kernels import bounce, clearance_at, unicycle_step
 
     s, cfg, robot = core.sim, core.config, core.world.robot
     H, dt, cr = cfg.action_lookahead, core.world.episode.dt, robot.collision_radius
@@ -407,11 +407,11 @@ def _survival_reference(core, k, reflect):
         p, u = p0[None].copy(), u0[None].copy()
         for t in range(1, H + 1):
             for j in range(len(seen)):
-                _bounce(0, j, s.clear_field, *s.origin, s.res, 1 / s.res, p, u, r[j], dt)
+                bounce(0, j, s.clear_field, *s.origin, s.res, 1 / s.res, p, u, r[j], dt)
             future[t] = p[0].copy()
 
     def clear(x, y, t):
-        if _clearance_at(s.clear_field, s.origin[0], s.origin[1], 1 / s.res, x, y) < cr:
+        if clearance_at(s.clear_field, s.origin[0], s.origin[1], 1 / s.res, x, y) < cr:
             return False, False
         pairs = zip(future[t], r, strict=True)
         ok = all(math.hypot(x - fx, y - fy) - rj >= cr for (fx, fy), rj in pairs)
@@ -425,7 +425,7 @@ def _survival_reference(core, k, reflect):
     limits = (dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max)
     out = np.zeros(2 * len(acts))
     for a, (va, wa) in enumerate(acts):
-        state = _unicycle_step.py_func(*s.pose[k], *s.vel[k], va, wa, *limits)
+        state = unicycle_step.py_func(*s.pose[k], *s.vel[k], va, wa, *limits)
         ok, back = clear(state[0], state[1], 1)
         best = best_back = 0
         if ok:
@@ -433,7 +433,7 @@ def _survival_reference(core, k, reflect):
                 x = state
                 survived, survived_back, alive_back = 1, int(back), back
                 for t in range(2, H + 1):
-                    x = _unicycle_step.py_func(*x, vc, wc, *limits)
+                    x = unicycle_step.py_func(*x, vc, wc, *limits)
                     ok_t, back_t = clear(x[0], x[1], t)
                     if not ok_t:
                         break

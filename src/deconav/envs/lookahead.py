@@ -30,7 +30,7 @@ may be anywhere between ``p - u t`` and ``p + u t`` (a set that contains the pre
 number is never the larger). The policy gets both and learns how much caution pays.
 
 A constant-velocity prediction also carries a disc through walls, where a cart pushed into one
-turns away. ``reflect`` moves each predicted disc with the simulator's own bounce (``_bounce``:
+turns away. ``reflect`` moves each predicted disc with the simulator's own bounce (``bounce``:
 reflected off the static map's clearance gradient), computed once per environment and step, as
 the discs' future does not depend on the robot's action. The scenarios' carts move exactly so,
 so for them the prediction is the truth; workers on routes still turn at waypoints it cannot know.
@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 # The simulator's own motion (robot and discs) and clearance lookup.
-from deconav.sim.kernels import _bounce, _clearance_at, _unicycle_step
+from deconav.sim.kernels import bounce, clearance_at, unicycle_step
 
 
 @njit(cache=True)
@@ -56,7 +56,7 @@ def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, st
     p - u t dt to p + u t dt (the union over the moments). Compared squared against
     ``reach2[j] = (collision radius + disc radius)**2``: no square roots. The turn-back value is
     computed only when ``back`` asks for it (False otherwise)."""
-    if _clearance_at(clear, ox, oy, inv_res, x, y) < collision_radius:
+    if clearance_at(clear, ox, oy, inv_res, x, y) < collision_radius:
         return False, False
     ok = True
     for j in range(n_seen):
@@ -101,7 +101,7 @@ def action_survival(
     start = np.empty((n_disc, 2))
     u_disc = np.empty((n_disc, 2))
     reach2 = np.empty(n_disc)
-    p = np.empty((1, 1, 2))  # _bounce's layout: (environment, disc, xy)
+    p = np.empty((1, 1, 2))  # bounce's layout: (environment, disc, xy)
     u = np.empty((1, 1, 2))
     # Where acceleration limits never bind, the path of a held command from any pose is that pose
     # composed with one fixed path per command: step each once from the origin here, then rotate
@@ -112,7 +112,7 @@ def action_survival(
         for c in range(n_act):
             x, y, th, v, w = 0.0, 0.0, 0.0, 0.0, 0.0
             for t in range(1, horizon + 1):
-                x, y, th, v, w = _unicycle_step(x, y, th, v, w, actions[c, 0], actions[c, 1],
+                x, y, th, v, w = unicycle_step(x, y, th, v, w, actions[c, 0], actions[c, 1],
                                                 dt, v_max, w_max, dv_max, dw_max)  # fmt: skip
                 path[c, t, 0] = x
                 path[c, t, 1] = y
@@ -131,13 +131,13 @@ def action_survival(
             u[0, 0] = disc_vel[i, m]
             for t in range(1, horizon + 1):
                 if reflect:
-                    _bounce(0, 0, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
+                    bounce(0, 0, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
                     future[j, t] = p[0, 0]
                 else:
                     future[j, t, 0] = start[j, 0] + u_disc[j, 0] * (dt * t)
                     future[j, t, 1] = start[j, 1] + u_disc[j, 1] * (dt * t)
         for a in range(n_act):
-            x1, y1, th1, v1, w1 = _unicycle_step(
+            x1, y1, th1, v1, w1 = unicycle_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
                 actions[a, 0], actions[a, 1], dt, v_max, w_max, dv_max, dw_max,
             )  # fmt: skip
@@ -166,7 +166,7 @@ def action_survival(
                             x = x1 + cos1 * px - sin1 * py
                             y = y1 + sin1 * px + cos1 * py
                         else:
-                            x, y, th, v, w = _unicycle_step(
+                            x, y, th, v, w = unicycle_step(
                                 x, y, th, v, w, actions[c, 0], actions[c, 1],
                                 dt, v_max, w_max, dv_max, dw_max,
                             )  # fmt: skip

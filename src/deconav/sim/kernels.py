@@ -66,7 +66,7 @@ def _normal(rng, i):
 
 
 @njit(cache=True, inline="always")
-def _clearance_at(clear, ox, oy, inv_res, x, y):
+def clearance_at(clear, ox, oy, inv_res, x, y):
     """Bilinear clearance (m) at a world point; 0 off the map."""
     rows, cols = clear.shape
     gx = (x - ox) * inv_res - 0.5
@@ -87,7 +87,7 @@ def clearance_many(clear, ox, oy, inv_res, xs, ys):
     """Bilinear clearance (m) at many world points (flat arrays), as the simulator reads it."""
     out = np.empty(xs.shape[0])
     for k in range(xs.shape[0]):
-        out[k] = _clearance_at(clear, ox, oy, inv_res, xs[k], ys[k])
+        out[k] = clearance_at(clear, ox, oy, inv_res, xs[k], ys[k])
     return out
 
 
@@ -420,7 +420,7 @@ def _sense(
     y = pose[i, 1]
     th = pose[i, 2]
     n_disc = disc_pos.shape[1]
-    cl = _clearance_at(clear, ox, oy, inv_res, x, y)
+    cl = clearance_at(clear, ox, oy, inv_res, x, y)
     for m in range(n_disc):
         if disc_active[i, m]:
             dx, dy, r = x - disc_pos[i, m, 0], y - disc_pos[i, m, 1], disc_radius[m]
@@ -460,11 +460,11 @@ def _sense(
 
 @njit(cache=True, inline="always")
 def _disc_clear(clear, ox, oy, inv_res, x, y, r):
-    return _clearance_at(clear, ox, oy, inv_res, x, y) >= r
+    return clearance_at(clear, ox, oy, inv_res, x, y) >= r
 
 
 @njit(cache=True)
-def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
+def bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
     """Move a disc at constant velocity; reflect off the static map (it never enters a wall)."""
     x = disc_pos[i, m, 0]
     y = disc_pos[i, m, 1]
@@ -476,10 +476,10 @@ def _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt):
         return
     # Reflect about the wall normal, estimated from the clearance gradient at the new point.
     h = res
-    gx = _clearance_at(clear, ox, oy, inv_res, nx + h, ny) - _clearance_at(
+    gx = clearance_at(clear, ox, oy, inv_res, nx + h, ny) - clearance_at(
         clear, ox, oy, inv_res, nx - h, ny
     )
-    gy = _clearance_at(clear, ox, oy, inv_res, nx, ny + h) - _clearance_at(
+    gy = clearance_at(clear, ox, oy, inv_res, nx, ny + h) - clearance_at(
         clear, ox, oy, inv_res, nx, ny - h
     )
     norm = math.hypot(gx, gy)
@@ -536,7 +536,7 @@ def _sample_point(cands, rng, i, res):
 
 
 @njit(cache=True, fastmath=_FAST)
-def _unicycle_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
+def unicycle_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max):
     """One control period of the robot: ``(x, y, theta, v, w)`` after the command.
 
     The command is clipped to the velocity limits and, from the current ``(v, w)``, to the
@@ -569,7 +569,7 @@ def _step_envs(
     """
     for i in range(lo, hi):
         n_disc = disc_pos.shape[1]
-        x, y, th2, v, w = _unicycle_step(
+        x, y, th2, v, w = unicycle_step(
             pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1], cmd[i, 0], cmd[i, 1],
             dt, v_max, w_max, dv_max, dw_max,
         )  # fmt: skip
@@ -617,7 +617,7 @@ def _step_envs(
                     sp = disc_speed[i, m]
                     disc_vel[i, m, 0] = sp * math.cos(ang)
                     disc_vel[i, m, 1] = sp * math.sin(ang)
-                _bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
+                bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
         _sense(
             i, lo, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
@@ -721,7 +721,7 @@ def _reset_envs(
                 px, py = disc_cands[0, 0], disc_cands[0, 1]
                 for _ in range(100):
                     px, py = _sample_point(disc_cands, rng, i, res)
-                    if _clearance_at(clear, ox, oy, inv_res, px, py) >= r:
+                    if clearance_at(clear, ox, oy, inv_res, px, py) >= r:
                         break
                 disc_pos[i, m, 0] = px
                 disc_pos[i, m, 1] = py
@@ -740,7 +740,7 @@ def _reset_envs(
         sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
         for _ in range(1000):
             sx, sy = _sample_point(start_cands, rng, i, res)
-            ok = _clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
+            ok = clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
             for m in range(n_disc):
                 if disc_active[i, m]:
                     gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
@@ -752,7 +752,7 @@ def _reset_envs(
         best = -1.0
         for _ in range(1000):
             cx, cy = _sample_point(goal_cands, rng, i, res)
-            if _clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
+            if clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
                 continue
             dd = math.hypot(cx - sx, cy - sy)
             if dd > best:
