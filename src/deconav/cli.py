@@ -33,12 +33,15 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from deconav.agents import ddpg, ppo
     from deconav.agents.config import parse_overrides, train_config
+    from deconav.agents.run import run_algo
     from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 
-    use_ddpg = args.algo == "ddpg" or bool(args.resume and ddpg.is_ddpg_run(args.resume))
-    train = ddpg.train if use_ddpg else ppo.train
+    use_ddpg = args.algo == "ddpg" or bool(args.resume and run_algo(args.resume) == "ddpg")
+    if use_ddpg:
+        from deconav.agents.ddpg import train
+    else:
+        from deconav.agents.ppo import train
 
     overrides = parse_overrides(args.set)
     if args.resume:
@@ -113,18 +116,9 @@ def _cmd_imitate(args: argparse.Namespace) -> int:
 
 def _run_scenario(run_dir: str) -> str:
     """The scenario a run directory was trained on, from its ``config.yaml``."""
-    from pathlib import Path
+    from deconav.agents.run import run_scenario
 
-    import yaml
-
-    path = Path(run_dir) / "config.yaml"
-    try:
-        scenario = (yaml.safe_load(path.read_text()) or {}).get("scenario")
-    except (OSError, yaml.YAMLError) as e:
-        raise DecoNavError(f"{path}: cannot read the run's config ({e})") from e
-    if not isinstance(scenario, str):
-        raise DecoNavError(f"{path}: field 'scenario' missing; give the SCENARIO as well")
-    return scenario
+    return run_scenario(run_dir)
 
 
 def _stem(scenario: str) -> str:

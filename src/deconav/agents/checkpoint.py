@@ -19,22 +19,58 @@ from deconav.errors import DecoNavError
 #: Written into every file; a file with another format is refused.
 CHECKPOINT_FORMAT = "deconav-ppo-checkpoint/1"
 MODEL_FORMAT = "deconav-ppo-model/1"
+#: The DDPG actor's model file (:mod:`deconav.agents.ddpg`; read without SB3).
+DDPG_MODEL_FORMAT = "deconav-ddpg-model/1"
 
 
 def save_atomic(obj: dict[str, Any], path: str | Path) -> None:
-    """Write ``obj`` to ``path`` via a temporary file and a rename (never a half-written file)."""
+    """Write ``obj`` to ``path`` via a temporary file and a rename (never a half-written file).
+
+    A failed write (disk full, no permission, ...) is one :class:`DecoNavError` line; the file
+    previously at ``path``, if any, stays as it was."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as exc:
+        raise DecoNavError(f"{path}: cannot write ({exc.strerror or exc})") from None
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
+            sink = _Sink(f)
+            try:
+                torch.save(obj, sink)
+            except RuntimeError:  # torch's writer reports a failed write as a RuntimeError
+                if sink.error is not None:
+                    raise sink.error from None
+                raise
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        kept = "the previous file is kept" if path.exists() else "nothing was written"
+        raise DecoNavError(f"{path}: cannot write ({exc.strerror or exc}); {kept}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+class _Sink:
+    """A file's ``write`` that keeps the OSError it raised (torch.save replaces it)."""
+
+    def __init__(self, f):
+        self._f = f
+        self.error: OSError | None = None
+
+    def write(self, data) -> int:
+        try:
+            return self._f.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def flush(self) -> None:
+        self._f.flush()
 
 
 def load(path: str | Path, expected_format: str) -> dict[str, Any]:

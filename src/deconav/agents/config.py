@@ -161,6 +161,9 @@ class PPOConfig:
     """First seed of the evaluation episodes (training never draws episodes from seeds)."""
     checkpoint_every: int = 200_000
     """Write a resumable checkpoint every this many steps (and on Ctrl-C and at the end)."""
+    checkpoint_seconds: float = 120.0
+    """Also write one when the last is this many seconds old (checked between iterations), so
+    a kill -9 loses at most this much training plus one iteration."""
     tensorboard: bool = True
     """Write TensorBoard events next to ``metrics.csv``."""
     sim_threads: int = 1
@@ -345,6 +348,31 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
         except yaml.YAMLError:
             raise ConfigError("--set", key, f"cannot read value {text!r}") from None
     return out
+
+
+def env_options(cfg: PPOConfig) -> dict[str, Any]:
+    """Keyword arguments of the env that the config decides (the same for training and eval)."""
+    reward = {"preset": cfg.reward, **cfg.reward_options}
+    opts: dict[str, Any] = {
+        "reward": reward,
+        "action_type": cfg.action_type,
+        "frame_stack": cfg.frame_stack,
+        "lidar_scale": cfg.lidar_scale,
+        "path_hint": cfg.path_hint,
+    }
+    if getattr(cfg, "map_pose", False):  # only when on: models saved before it load unchanged
+        opts["map_pose"] = True
+    if cfg.obstacle_tracks:
+        opts["obstacle_tracks"] = cfg.obstacle_tracks
+    if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config
+        opts["action_lookahead"] = cfg.action_lookahead
+        opts["lookahead_switch"] = cfg.lookahead_switch
+        for name in ("lookahead_turnback", "lookahead_reflect"):
+            if getattr(cfg, name):  # only when on: models saved before it load unchanged
+                opts[name] = True
+    if cfg.beams is not None:
+        opts["beams"] = cfg.beams
+    return opts
 
 
 def from_dict(values: Mapping[str, Any], source: str | Path) -> PPOConfig:

@@ -101,6 +101,9 @@ class DDPGConfig:
     checkpoint_every: int = 100_000
     """Write a resumable checkpoint every this many steps (and on Ctrl-C and at the end). It
     holds the filled part of the replay buffer: about 260 bytes per transition at 24 beams."""
+    checkpoint_seconds: float = 120.0
+    """Also write one when the last is this many seconds old (checked between iterations), so
+    a kill -9 loses at most this much training plus one iteration."""
     tensorboard: bool = True
     """Write TensorBoard events next to ``metrics.csv``."""
     sim_threads: int = 1

@@ -27,9 +27,8 @@ latest student) and ``best.pt`` (the student of the best evaluation).
 
 from __future__ import annotations
 
-import csv
+import contextlib
 import dataclasses
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,17 +37,16 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gaussian_nll
-from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.config import PPOConfig, env_options, from_dict
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic, log_softmax
-from deconav.agents.ppo import env_options, evaluate, save_model, scenario_label
+from deconav.agents.policy import evaluate, save_model
+from deconav.agents.run import Run
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.nav_env import DecoNavEnv
-from deconav.envs.scenario import load_scenario
 from deconav.workers import process_pool
 
 CHECKPOINT_FORMAT = "deconav-imitation-checkpoint/1"
@@ -244,6 +242,13 @@ def near_best(agent: ActorCritic, data: dict[str, np.ndarray], temperature: floa
 
 # -- the loop ------------------------------------------------------------------------------------
 
+#: Columns of a DAgger run's ``metrics.csv``, one row per round.
+IMITATION_COLUMNS = (
+    "round", "beta", "episodes", "samples", "driven_success", "near_best_before_fit",
+    "imitation_loss", "value_loss", "aux_loss", "eval_success", "eval_collision", "eval_timeout",
+    "collect_seconds", "fit_seconds", "wall_time",
+)  # fmt: skip
+
 
 @dataclass
 class ImitationResult:
@@ -257,14 +262,17 @@ class ImitationResult:
 def imitate(
     scenario: str,
     teacher: TeacherFactory,
-    cfg: PPOConfig,
-    icfg: ImitationConfig,
+    cfg: PPOConfig | None,
+    icfg: ImitationConfig | None,
     out: str | Path,
     teacher_name: str = "teacher",
     resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> ImitationResult:
     """Run DAgger with ``teacher`` and save the student as a PPO model (see the module docstring).
+
+    The run lifecycle is :class:`~deconav.agents.run.Run`'s: a checkpoint after every round,
+    and Ctrl-C / SIGTERM stop after the round in progress (a second one at once).
 
     Args:
         scenario: scenario name or YAML path.
@@ -276,149 +284,111 @@ def imitate(
         resume: continue after the last round saved in ``out/checkpoint.pt`` (its configs win).
         log: where one line per round goes.
     """
-    configure_small_networks()
-    out = Path(out)
-    label = scenario_label(scenario)
-    state = None
-    if resume:
-        state = ckpt.load_resume(out, CHECKPOINT_FORMAT, label)
-        cfg = from_dict(state["config"], out / "checkpoint.pt")
-        icfg = ImitationConfig(**state["imitation"])
-    sc = load_scenario(scenario)
-    out.mkdir(parents=True, exist_ok=True)
-    record = {
-        "scenario": label,
-        "teacher": teacher_name,
-        "imitation": icfg.to_dict(),
-        **cfg.to_dict(),
-    }
-    (out / "config.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
-
-    probe = DecoNavEnv(sc, **env_options(cfg))
+    run = Run(
+        scenario, cfg, out, resume=resume, checkpoint_format=CHECKPOINT_FORMAT,
+        load_config=from_dict, default_config=PPOConfig, sim_threads=False,
+    )  # fmt: skip
+    cfg, state = run.cfg, run.state
+    icfg = ImitationConfig(**state["imitation"]) if state is not None else icfg or ImitationConfig()
+    run.eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
+    probe = DecoNavEnv(run.scenario, **env_options(cfg))
     obs_dim = int(probe.observation_space.shape[0])
     num_actions = int(probe.action_space.n)
     torch.manual_seed(icfg.seed)
     agent = ActorCritic(obs_dim, num_actions, cfg)
     optimizer = torch.optim.Adam(agent.parameters(), lr=icfg.lr)
     gen = torch.Generator().manual_seed(icfg.seed)
-    parts: list[dict[str, np.ndarray]] = []
-    first_round, best_eval, wall_offset = 0, -1.0, 0.0
+    data: dict[str, np.ndarray] | None = None
+    last_round = -1
     if state is not None:
         agent.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         gen.set_state(state["generator"])
-        parts = [ckpt.tensors_to_arrays(state["data"])]
-        first_round, best_eval = int(state["round"]) + 1, float(state["best_eval"])
-        wall_offset = float(state["wall_time"])
-    eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
-    start = time.perf_counter()
-    pool = process_pool(icfg.workers) if icfg.workers > 1 else None
-    metrics = out / "metrics.csv"
-    try:
-        for r in range(first_round, icfg.rounds):
-            beta = icfg.beta**r
+        data, last_round = ckpt.tensors_to_arrays(state["data"]), int(state["round"])
+
+    def save(path: Path, extra: dict | None) -> None:
+        save_model(agent, cfg, run.label, obs_dim, num_actions, path, extra)
+
+    record = {"scenario": run.label, "teacher": teacher_name, "imitation": icfg.to_dict(),
+              **cfg.to_dict()}  # fmt: skip
+    with run, _workers(icfg.workers) as pool:
+        run.begin(
+            record, iteration=last_round, global_step=0, columns=IMITATION_COLUMNS,
+            iteration_column="round", flush_denormal=False,
+        )  # fmt: skip
+        for r in range(last_round + 1, icfg.rounds):
+            if run.stopping:
+                break
             student = None
             if r > 0:
-                student = {
-                    "model": agent.state_dict(),
-                    "obs_dim": obs_dim,
-                    "num_actions": num_actions,
-                }
-            seeds = episode_seeds(icfg, r)
-            chunks = [c.tolist() for c in np.array_split(seeds, max(1, icfg.workers * 4)) if len(c)]
-            args = [
-                (
-                    str(scenario),
-                    cfg.to_dict(),
-                    teacher,
-                    student,
-                    c,
-                    beta,
-                    icfg.seed * 1000 + r * 100 + i,
-                )
-                for i, c in enumerate(chunks)
-            ]
+                student = {"model": agent.state_dict(), "obs_dim": obs_dim,
+                           "num_actions": num_actions}  # fmt: skip
             t0 = time.perf_counter()
-            if pool is None:
-                new = [collect(*a) for a in args]
-            else:
-                new = list(pool.map(collect, *zip(*args, strict=True)))
-            new_data = _concat(new)
+            new_data = collect_round(str(scenario), cfg, icfg, teacher, student, r, pool)
             collect_s = time.perf_counter() - t0
             agreement = near_best(agent, new_data, icfg.temperature)  # before this round's fit
-            parts.append(new_data)
-            data = _concat(parts)
-            parts = [data]
+            data = new_data if data is None else _concat([data, new_data])
             tensors = {k: torch.from_numpy(v) for k, v in data.items() if k != "outcome"}
             t1 = time.perf_counter()
             losses = fit(agent, optimizer, tensors, cfg, icfg, gen)
             fit_s = time.perf_counter() - t1
-            ev = evaluate(agent, sc, cfg, eval_seeds)
-            if ev.rate(SUCCESS) > best_eval:
-                best_eval = ev.rate(SUCCESS)
-                save_model(
-                    agent, cfg, label, obs_dim, num_actions, out / "best.pt",
-                    {"imitation_round": r, "eval_success": best_eval, "teacher": teacher_name},
-                )  # fmt: skip
-            save_model(agent, cfg, label, obs_dim, num_actions, out / "model.pt",
-                       {"imitation_round": r, "teacher": teacher_name})  # fmt: skip
-            wall = wall_offset + time.perf_counter() - start
+            ev = evaluate(agent, run.scenario, cfg, run.eval_seeds)
+            run.keep_best(ev, save, imitation_round=r, teacher=teacher_name)
+            save(run.out / "model.pt", {"imitation_round": r, "teacher": teacher_name})
             row = {
-                "round": r,
-                "beta": beta,
-                "episodes": len(seeds),
+                "round": r, "beta": icfg.beta**r, "episodes": icfg.episodes_per_round,
                 "samples": len(data["taken"]),
                 "driven_success": float((new_data["outcome"] == SUCCESS).mean()),
-                "near_best_before_fit": agreement,
-                **losses,
-                "eval_success": ev.rate(SUCCESS),
-                "eval_collision": ev.rate(COLLISION),
-                "eval_timeout": ev.rate(TIMEOUT),
-                "collect_seconds": collect_s,
-                "fit_seconds": fit_s,
-                "wall_time": wall,
-            }
-            _append_row(metrics, row, fresh=(r == 0))
-            ckpt.save_atomic(
-                {
-                    "format": CHECKPOINT_FORMAT,
-                    "scenario": label,
-                    "config": cfg.to_dict(),
-                    "imitation": icfg.to_dict(),
-                    "round": r,
-                    "model": agent.state_dict(),
-                    "optimizer": optimizer.state_dict(),
-                    "generator": gen.get_state(),
-                    "data": ckpt.arrays_to_tensors(data),
-                    "best_eval": best_eval,
-                    "wall_time": wall,
-                },
-                out / "checkpoint.pt",
-            )
+                "near_best_before_fit": agreement, **losses,
+                "eval_success": ev.rate(SUCCESS), "eval_collision": ev.rate(COLLISION),
+                "eval_timeout": ev.rate(TIMEOUT), "collect_seconds": collect_s,
+                "fit_seconds": fit_s, "wall_time": run.wall_time(),
+            }  # fmt: skip
+            run.log.write(row)
+            run.save_checkpoint(
+                {"config": cfg.to_dict(), "imitation": icfg.to_dict(), "round": r,
+                 "model": agent.state_dict(), "optimizer": optimizer.state_dict(),
+                 "generator": gen.get_state(), "data": ckpt.arrays_to_tensors(data)}
+            )  # fmt: skip
+            last_round = r
             log(
                 f"round {r}: {len(data['taken']):,} samples, driven success "
                 f"{row['driven_success']:.0%}, near the teacher's best {agreement:.0%}, eval success "
                 f"{row['eval_success']:.0%} collision {row['eval_collision']:.0%} "
                 f"({collect_s:.0f} s collect, {fit_s:.0f} s fit)"
             )
+    n = len(data["taken"]) if data is not None else 0
+    return ImitationResult(run.out, last_round + 1, n, run.best_eval, run.wall_time())
+
+
+def collect_round(
+    scenario: str,
+    cfg: PPOConfig,
+    icfg: ImitationConfig,
+    teacher: TeacherFactory,
+    student: dict[str, Any] | None,
+    round_: int,
+    pool,
+) -> dict[str, np.ndarray]:
+    """The episodes of one round, in chunks over the worker processes (``pool`` None: here)."""
+    seeds = episode_seeds(icfg, round_)
+    chunks = [c.tolist() for c in np.array_split(seeds, max(1, icfg.workers * 4)) if len(c)]
+    beta = icfg.beta**round_
+    args = [
+        (scenario, cfg.to_dict(), teacher, student, c, beta, icfg.seed * 1000 + round_ * 100 + i)
+        for i, c in enumerate(chunks)
+    ]
+    if pool is None:
+        return _concat([collect(*a) for a in args])
+    return _concat(list(pool.map(collect, *zip(*args, strict=True))))
+
+
+@contextlib.contextmanager
+def _workers(n: int):
+    """A process pool of ``n`` workers (None for one: collection runs in this process)."""
+    pool = process_pool(n) if n > 1 else None
+    try:
+        yield pool
     finally:
         if pool is not None:
             pool.shutdown(cancel_futures=True)
-    n = sum(len(p["taken"]) for p in parts)
-    return ImitationResult(
-        out, icfg.rounds, n, best_eval, wall_offset + time.perf_counter() - start
-    )
-
-
-def _append_row(path: Path, row: dict[str, Any], fresh: bool) -> None:
-    new_file = fresh or not path.exists()
-    with path.open("w" if new_file else "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(row))
-        if new_file:
-            w.writeheader()
-        w.writerow(
-            {
-                k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v) else v)
-                for k, v in row.items()
-            }
-        )

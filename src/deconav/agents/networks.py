@@ -19,7 +19,14 @@ from torch import nn
 from deconav.agents.activations import FastTanh
 from deconav.agents.config import PPOConfig
 
-_ACT = {"tanh": FastTanh, "relu": nn.ReLU, "elu": nn.ELU}
+#: Hidden activations by name: ours (the compiled tanh) and the exact one SB3 builds.
+_ACTIVATIONS = {"tanh": (FastTanh, nn.Tanh), "relu": (nn.ReLU, nn.ReLU), "elu": (nn.ELU, nn.ELU)}
+
+
+def activation(name: str, exact: bool = False) -> type[nn.Module]:
+    """The module class of the activation ``name``; ``exact`` gives ``nn.Tanh`` for tanh (as
+    SB3 builds its networks) instead of :class:`~deconav.agents.activations.FastTanh`."""
+    return _ACTIVATIONS[name][int(exact)]
 
 
 class HeadLinear(nn.Linear):
@@ -48,12 +55,24 @@ def _layer(n_in: int, n_out: int, std: float = math.sqrt(2.0), head: bool = Fals
     return layer
 
 
-def mlp(n_in: int, sizes: list[int], activation: str) -> nn.Sequential:
-    """Hidden layers only; the heads are added by the owner."""
+def mlp(n_in: int, sizes: list[int], name: str) -> nn.Sequential:
+    """Hidden layers of activation ``name`` only; the heads are added by the owner."""
     layers: list[nn.Module] = []
     for n_out in sizes:
-        layers += [_layer(n_in, n_out), _ACT[activation]()]
+        layers += [_layer(n_in, n_out), activation(name)()]
         n_in = n_out
+    return nn.Sequential(*layers)
+
+
+def sb3_actor(obs_dim: int, action_dim: int, sizes: list[int], name: str) -> nn.Sequential:
+    """The actor as SB3 builds it (``create_mlp(..., squash_output=True)``: linear layers with
+    the activation between them and tanh at the end), so SB3's ``actor.mu`` state dict loads."""
+    layers: list[nn.Module] = []
+    last = obs_dim
+    for width in sizes:
+        layers += [nn.Linear(last, width), activation(name, exact=True)()]
+        last = width
+    layers += [nn.Linear(last, action_dim), nn.Tanh()]
     return nn.Sequential(*layers)
 
 

@@ -1,7 +1,10 @@
-"""A trained model (PPO family or DDPG) as a :class:`~deconav.planners.base.Controller`.
+"""A trained model (PPO family or DDPG): its file, its evaluation, and as a
+:class:`~deconav.planners.base.Controller`.
 
-:func:`load_policy` reads the model file's format tag and builds the matching controller:
-:class:`PolicyController` for the PPO family, :class:`DDPGController` for DDPG."""
+:func:`save_model` writes a PPO-family policy, :func:`evaluate` runs one on seeded episodes
+(every trainer's periodic evaluation). :func:`load_policy` reads a model file's format tag and
+builds the matching controller: :class:`PolicyController` for the PPO family,
+:class:`DDPGController` for DDPG."""
 
 from __future__ import annotations
 
@@ -12,11 +15,51 @@ import numpy as np
 import torch
 
 from deconav.agents import checkpoint as ckpt
-from deconav.agents.config import PPOConfig, from_dict
+from deconav.agents.config import PPOConfig, env_options, from_dict
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.files import model_path
-from deconav.agents.networks import ActorCritic
+from deconav.agents.networks import ActorCritic, sb3_actor
+from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
+from deconav.envs.scenario import Scenario
 from deconav.errors import DecoNavError
+
+
+def save_model(
+    agent: ActorCritic,
+    cfg: PPOConfig,
+    scenario: str,
+    obs_dim: int,
+    num_actions: int,
+    path: Path,
+    extra: dict | None = None,
+) -> None:
+    """The policy alone, for evaluation, rendering and export (``extra``: plain values)."""
+    ckpt.save_atomic(
+        {
+            "format": ckpt.MODEL_FORMAT,
+            "scenario": scenario,
+            "config": cfg.to_dict(),
+            "obs_dim": obs_dim,
+            "num_actions": num_actions,
+            "model": agent.state_dict(),
+            **(extra or {}),
+        },
+        path,
+    )
+
+
+def evaluate(
+    agent: ActorCritic, scenario: Scenario, cfg: PPOConfig, seeds, greedy: bool = True
+) -> EpisodeBatch:
+    """Run the policy (greedy by default) on one seeded episode per seed."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            head, _, _ = agent.policy(torch.from_numpy(obs))
+            a = agent.greedy(head) if greedy else agent.sample(head)[0]
+        return a.numpy()
+
+    return run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
 
 
 class PolicyController:
@@ -50,8 +93,6 @@ class PolicyController:
 
     def env_options(self) -> dict[str, Any]:
         """Env keyword arguments the model was trained with (reward, actions, frames, beams)."""
-        from deconav.agents.ppo import env_options
-
         return env_options(self.config)
 
     def check_env(self, obs_dim: int, source: str) -> None:
@@ -102,9 +143,7 @@ def model_format(path: str | Path) -> str | None:
 
 def load_policy(path: str | Path, deterministic: bool = True, seed: int = 0):
     """The controller of a model file or run directory, PPO family or DDPG by its format tag."""
-    from deconav.agents.ddpg import MODEL_FORMAT as DDPG_MODEL_FORMAT
-
-    if model_format(path) == DDPG_MODEL_FORMAT:
+    if model_format(path) == ckpt.DDPG_MODEL_FORMAT:
         return DDPGController(path, deterministic, seed)
     return PolicyController(path, deterministic, seed)
 
@@ -123,16 +162,18 @@ class DDPGController:
     """
 
     def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
-        from deconav.agents import ddpg, ddpg_config
+        from deconav.agents import ddpg_config
 
         configure_small_networks()
         self.path = model_path(path)
-        saved = ckpt.load(self.path, ddpg.MODEL_FORMAT)
+        saved = ckpt.load(self.path, ckpt.DDPG_MODEL_FORMAT)
         self.config = ddpg_config.from_dict(saved["config"], self.path)
         self.scenario: str = saved["scenario"]
         self.obs_dim = int(saved["obs_dim"])
         self.name = f"ddpg ({self.path})"
-        self.actor = ddpg.actor_network(self.obs_dim, int(saved["action_dim"]), self.config)
+        self.actor = sb3_actor(
+            self.obs_dim, int(saved["action_dim"]), self.config.hidden_sizes, self.config.activation
+        )
         try:
             self.actor.load_state_dict(saved["model"])
         except RuntimeError as exc:
@@ -144,8 +185,6 @@ class DDPGController:
 
     def env_options(self) -> dict[str, Any]:
         """Env keyword arguments the model was trained with (continuous actions, reward, ...)."""
-        from deconav.agents.ppo import env_options
-
         return env_options(self.config)
 
     check_env = PolicyController.check_env

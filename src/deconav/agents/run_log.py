@@ -32,7 +32,7 @@ class RunLog:
     """Appends one row per iteration to ``metrics.csv`` (and TensorBoard if enabled).
 
     ``columns`` are the CSV's columns (PPO's :data:`METRIC_COLUMNS` unless a trainer, e.g. DDPG,
-    logs others).
+    logs others); ``iteration_column`` numbers the rows (DAgger's ``round``).
 
     On resume, rows after the checkpoint's iteration (written after the last checkpoint by a run
     that then crashed) are dropped, and TensorBoard purges events after its step, so the files
@@ -46,13 +46,16 @@ class RunLog:
         resume_iteration: int | None,
         resume_step: int,
         columns: tuple[str, ...] = METRIC_COLUMNS,
+        iteration_column: str = "iteration",
     ):
         self.path = out / "metrics.csv"
         self.columns = columns
         keep: list[dict[str, str]] = []
         if resume_iteration is not None and self.path.exists():
             with self.path.open(newline="") as f:
-                keep = [r for r in csv.DictReader(f) if int(r["iteration"]) <= resume_iteration]
+                keep = [
+                    r for r in csv.DictReader(f) if int(r[iteration_column]) <= resume_iteration
+                ]
         self._file = self.path.open("w", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=columns, extrasaction="ignore")
         self._csv.writeheader()
