@@ -18,6 +18,7 @@ from deconav.agents.advantages import (
 )
 from deconav.agents.config import PPOConfig, parse_overrides, train_config
 from deconav.agents.networks import ActorCritic
+from deconav.agents.settings import TrainingEnv
 from deconav.errors import ConfigError
 
 F64 = torch.float64
@@ -265,10 +266,10 @@ def test_gaussian_nll_eq19_and_torch():
 OBS, A = 10, 15
 
 
-def net(**kw):
+def net(action_type: str = "discrete", **kw):
     torch.manual_seed(0)
-    cfg = PPOConfig(hidden_sizes=[32, 16], **kw)
-    return ActorCritic(OBS, 2 if cfg.action_type == "continuous" else A, cfg)
+    cfg = PPOConfig(hidden_sizes=[32, 16], env=TrainingEnv(action_type=action_type), **kw)
+    return ActorCritic(OBS, 2 if action_type == "continuous" else A, cfg)
 
 
 def test_discrete_shapes_and_categorical():
@@ -344,7 +345,7 @@ def test_seeded_sampling_is_reproducible(action_type):
 )
 def test_variant_switches(algo, reward, ca, aux):
     cfg = train_config(algo)
-    assert (cfg.algo, cfg.reward, cfg.credit_assignment, cfg.aux) == (algo, reward, ca, aux)
+    assert (cfg.algo, cfg.env.reward, cfg.credit_assignment, cfg.aux) == (algo, reward, ca, aux)
 
 
 BAD = [("learning_rate", 1e-3), ("lr", "fast"), ("update_epochs", 2.5), ("anneal_lr", "yes")]
@@ -392,3 +393,18 @@ def test_target_kl_can_be_disabled(tmp_path):
     path = tmp_path / "nokl.yaml"
     path.write_text("target_kl: null\n")
     assert train_config("ppo-s", file=path).target_kl is None
+
+
+def test_activation_names_are_listed_once_and_every_one_builds():
+    from deconav.agents import networks
+    from deconav.agents.settings import ACTIVATIONS
+
+    for name in ACTIVATIONS:
+        for exact in (False, True):
+            layer = networks.activation(name, exact)()
+            x = torch.linspace(-3, 3, 13)
+            reference = {"tanh": torch.tanh, "relu": torch.relu, "elu": torch.nn.functional.elu}
+            assert torch.allclose(layer(x), reference[name](x), atol=1e-6), (name, exact)
+    with pytest.raises(ConfigError, match="activation"):
+        train_config("ppo-s", overrides={"activation": "gelu"})
+    assert set(networks._ACTIVATIONS) == set(ACTIVATIONS)

@@ -8,7 +8,6 @@ file and the field.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -16,9 +15,19 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from deconav.agents.ddpg_config import DDPGConfig, ddpg_config
+from deconav.agents.settings import (
+    ACTIVATIONS,
+    TrainingEnv,
+    apply,
+    layered,
+    parse_overrides,
+    raise_first_failed,
+)
+from deconav.envs.options import check_options
 from deconav.errors import ConfigError
+
+__all__ = ["PPO_VARIANTS", "PPOConfig", "from_dict", "parse_overrides", "train_config"]
 
 #: The variants of the paper (plus ``ppo-sca``, both extensions together).
 PPO_VARIANTS = ("ppo", "ppo-s", "ppo-sc", "ppo-sa", "ppo-sca")
@@ -35,44 +44,12 @@ class PPOConfig:
     seed: int = 0
     """Seeds the network initialisation, action sampling and the training environments."""
 
-    # -- environment ---------------------------------------------------------------------------
     num_envs: int = 32
     """Parallel environments in the batched vector env."""
-    reward: str = "default"
-    """Reward preset of :mod:`deconav.envs.reward`: ``base`` (eq. 10 only) or ``default``
-    (eq. 10 plus the potential terms of eq. 11-14)."""
-    reward_options: dict = dataclasses.field(default_factory=dict)
-    """Overrides of reward fields, e.g. ``{c_progress: 5.0}``."""
-    action_type: str = "discrete"
-    """``discrete`` (the paper's 15 velocity levels, categorical policy) or ``continuous``
-    (Gaussian policy with a state-independent log-std)."""
-    frame_stack: int = 1
-    """Observation frames stacked (1 = the latest only)."""
-    beams: int | None = None
-    """Lidar beams fed to the network; None keeps the scenario's (24 by default)."""
-    path_hint: bool = False
-    """Observe the direction of the shortest path to the goal (a global planner's hint; not the
-    paper's observation)."""
-    lidar_scale: str = "linear"
-    """Lidar in the observation: ``linear`` (r / r_max) or ``log`` (finer near obstacles)."""
-    map_pose: bool = False
-    """Observe the robot's pose on the map (x, y, cos and sin of the heading), as a localiser on
-    the known floor plan gives it (not the paper's observation)."""
-    obstacle_tracks: int = 0
-    """Observe the k nearest moving obstacles' positions and velocities, as a people tracker
-    reports them (not the paper's observation; see :class:`~deconav.envs.core.EnvConfig`)."""
-    action_lookahead: int = 0
-    """Observe, for every discrete action, for how many of the next k steps it could be held
-    without a collision (map and tracked discs; not the paper's observation; 0 = off)."""
-    lookahead_switch: bool = False
-    """With ``action_lookahead``: the best of all actions may follow each action's first step
-    (is there a way out after it?) instead of the same action held throughout."""
-    lookahead_turnback: bool = False
-    """With ``action_lookahead``: also observe each action's survival if the tracked discs may
-    turn back at any moment (a cautious second prediction)."""
-    lookahead_reflect: bool = False
-    """With ``action_lookahead``: the predicted discs bounce off the static map (as the
-    simulator's carts do) instead of passing through walls."""
+    env: TrainingEnv = dataclasses.field(default_factory=TrainingEnv)
+    """The environment: reward, actions and observation options
+    (:class:`~deconav.agents.settings.TrainingEnv`). Its fields may also be given flat
+    (``beams: 36``, ``--set action_lookahead=10``), as configs and models before it have them."""
 
     # -- PPO (eq. 1-6) -------------------------------------------------------------------------
     n_steps: int = 128
@@ -190,10 +167,6 @@ class PPOConfig:
         return dataclasses.asdict(self)
 
 
-_FIELDS = {f.name: f for f in dataclasses.fields(PPOConfig)}
-_OPTIONAL = ("beams", "target_kl")  # fields that accept null
-
-
 def variant_file(algo: str) -> Path:
     """The shipped YAML of a variant."""
     if algo not in PPO_VARIANTS:
@@ -203,71 +176,12 @@ def variant_file(algo: str) -> Path:
     return Path(str(resources.files("deconav.agents") / "configs" / f"{algo}.yaml"))
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from ``path`` (a clear error if missing or malformed)."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(path, None, "no such file") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, None, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(path, None, "expected a mapping of hyperparameters")
-    return data
-
-
-def apply(cfg: PPOConfig, values: Mapping[str, Any], source: str | Path | None) -> PPOConfig:
-    """``cfg`` with ``values`` set, each checked against the field's type (``cfg`` may be any
-    config dataclass, e.g. :class:`~deconav.agents.ddpg_config.DDPGConfig`)."""
-    fields = _FIELDS if type(cfg) is PPOConfig else {f.name: f for f in dataclasses.fields(cfg)}
-    changes = {}
-    for key, value in values.items():
-        if key not in fields:
-            raise ConfigError(source, key, f"unknown hyperparameter; known: {', '.join(fields)}")
-        changes[key] = _checked(key, value, getattr(cfg, key), source, fields[key].default)
-    return dataclasses.replace(cfg, **changes)
-
-
-def _checked(key: str, value: Any, current: Any, source, default: Any) -> Any:
-    kind = type(current if current is not None else default)
-    if value is None and (default is None or key in _OPTIONAL):
-        return None
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(source, key, f"expected true or false, got {value!r}")
-        return value
-    if kind in (int, float) or key in ("target_kl", "beams"):
-        if isinstance(value, str):  # YAML 1.1 reads 1e-3 (no dot) as a string
-            with contextlib.suppress(ValueError):
-                value = float(value)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(source, key, f"expected a number, got {value!r}")
-        if key in ("beams",) or kind is int:
-            if float(value) != int(value):
-                raise ConfigError(source, key, f"expected an integer, got {value!r}")
-            return int(value)
-        return float(value)
-    if kind is list:
-        if not isinstance(value, list) or not all(isinstance(v, int) and v > 0 for v in value):
-            raise ConfigError(source, key, f"expected a list of positive integers, got {value!r}")
-        return list(value)
-    if kind is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(source, key, f"expected a mapping, got {value!r}")
-        return dict(value)
-    if not isinstance(value, str):
-        raise ConfigError(source, key, f"expected a string, got {value!r}")
-    return value
-
-
 def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
     """Range checks that single fields cannot do alone."""
     checks = [
         (cfg.algo in PPO_VARIANTS, "algo", f"use one of {', '.join(PPO_VARIANTS)}"),
         (cfg.total_steps > 0, "total_steps", "must be positive"),
+        (cfg.seed >= 0, "seed", "must be a whole number >= 0"),
         (cfg.num_envs >= 1, "num_envs", "must be at least 1"),
         (cfg.n_steps >= 1, "n_steps", "must be at least 1"),
         (0.0 < cfg.gamma <= 1.0, "gamma", "must be in (0, 1]"),
@@ -279,17 +193,12 @@ def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
             "num_minibatches",
             "must be between 1 and num_envs * n_steps",
         ),
-        (
-            cfg.action_type in ("discrete", "continuous"),
-            "action_type",
-            "use discrete or continuous",
-        ),
         (cfg.activation in ACTIVATIONS, "activation", f"use one of {', '.join(ACTIVATIONS)}"),
         (len(cfg.hidden_sizes) >= 1, "hidden_sizes", "needs at least one layer"),
         (cfg.ca_segments >= 1, "ca_segments", "must be at least 1"),
         (cfg.aux_logvar_min < cfg.aux_logvar_max, "aux_logvar_min", "must be below aux_logvar_max"),
         (
-            not (cfg.aux and cfg.aux_to_policy and cfg.action_type == "continuous"),
+            not (cfg.aux and cfg.aux_to_policy and cfg.env.action_type == "continuous"),
             "aux_to_policy",
             "needs discrete actions (one prediction per action); set it false for continuous",
         ),
@@ -298,81 +207,22 @@ def validate(cfg: PPOConfig, source: str | Path | None = None) -> PPOConfig:
         (cfg.update_threads in (1, 2), "update_threads", "must be 1 or 2"),
     ]
     raise_first_failed(checks, source)
+    check_options(cfg.env, source, "env.")
     return cfg
-
-
-def raise_first_failed(checks: list[tuple[bool, str, str]], source: str | Path | None) -> None:
-    """Raise a :class:`ConfigError` for the first ``(ok, field, problem)`` that is not ok."""
-    for ok, key, problem in checks:
-        if not ok:
-            raise ConfigError(source, key, problem)
-
-
-ACTIVATIONS = ("tanh", "relu", "elu")
 
 
 def train_config(
     algo: str,
     file: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
-) -> PPOConfig:
+) -> PPOConfig | DDPGConfig:
     """The configuration of a run: defaults, the variant's YAML, ``file``, then ``overrides``.
 
     ``algo="ddpg"`` gives a :class:`~deconav.agents.ddpg_config.DDPGConfig` the same way."""
     if algo == "ddpg":
-        from deconav.agents.ddpg_config import ddpg_config
-
         return ddpg_config(file, overrides)
     shipped = variant_file(algo)
-    cfg = apply(PPOConfig(), read_yaml(shipped), shipped)
-    cfg = dataclasses.replace(cfg, algo=algo)
-    if file is not None:
-        values = read_yaml(file)
-        if "algo" in values and values["algo"] != algo:
-            raise ConfigError(file, "algo", f"is {values['algo']!r} but --algo is {algo!r}")
-        cfg = apply(cfg, values, file)
-    if overrides:
-        cfg = apply(cfg, overrides, "--set")
-    return validate(cfg, file)
-
-
-def parse_overrides(items: list[str] | None) -> dict[str, Any]:
-    """``["lr=1e-3", "hidden_sizes=[64, 64]"]`` -> ``{"lr": 0.001, ...}`` (values read as YAML)."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ConfigError("--set", item, "expected KEY=VALUE")
-        try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise ConfigError("--set", key, f"cannot read value {text!r}") from None
-    return out
-
-
-def env_options(cfg: PPOConfig) -> dict[str, Any]:
-    """Keyword arguments of the env that the config decides (the same for training and eval)."""
-    reward = {"preset": cfg.reward, **cfg.reward_options}
-    opts: dict[str, Any] = {
-        "reward": reward,
-        "action_type": cfg.action_type,
-        "frame_stack": cfg.frame_stack,
-        "lidar_scale": cfg.lidar_scale,
-        "path_hint": cfg.path_hint,
-    }
-    if getattr(cfg, "map_pose", False):  # only when on: models saved before it load unchanged
-        opts["map_pose"] = True
-    if cfg.obstacle_tracks:
-        opts["obstacle_tracks"] = cfg.obstacle_tracks
-    if getattr(cfg, "action_lookahead", 0):  # discrete actions only: not in DDPG's config
-        opts["action_lookahead"] = cfg.action_lookahead
-        opts["lookahead_switch"] = cfg.lookahead_switch
-        for name in ("lookahead_turnback", "lookahead_reflect"):
-            if getattr(cfg, name):  # only when on: models saved before it load unchanged
-                opts[name] = True
-    if cfg.beams is not None:
-        opts["beams"] = cfg.beams
-    return opts
+    return validate(layered(PPOConfig(), shipped, file, overrides, algo), file)
 
 
 def from_dict(values: Mapping[str, Any], source: str | Path) -> PPOConfig:

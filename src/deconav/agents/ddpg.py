@@ -37,7 +37,6 @@ from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckA
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.checkpoint import DDPG_MODEL_FORMAT as MODEL_FORMAT
-from deconav.agents.config import env_options
 from deconav.agents.ddpg_config import DDPGConfig, ddpg_config, from_dict
 from deconav.agents.networks import activation
 from deconav.agents.run import Run, TrainResult, training_seeds
@@ -95,7 +94,7 @@ def evaluate(actor: torch.nn.Module, scenario: Scenario, cfg: DDPGConfig, seeds)
         with torch.no_grad():
             return actor(torch.from_numpy(obs)).numpy()
 
-    return run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
+    return run_seeded_episodes(scenario, act, seeds, **cfg.env.kwargs())
 
 
 def train(
@@ -127,7 +126,7 @@ def train(
     )  # fmt: skip
     cfg = run.cfg
     with run:
-        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **env_options(cfg))
+        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
         model = sb3_model(SB3VecEnv(envs, reward_scale=cfg.reward_scale), cfg)
         book = Bookkeeping(run, model, envs, stop_at)

@@ -1,5 +1,5 @@
 """Hyperparameters of the DDPG baseline and their loading (the counterpart of
-:mod:`deconav.agents.config` for the PPO family).
+:mod:`deconav.agents.config` for the PPO family; both build on :mod:`deconav.agents.settings`).
 
 ``ddpg_config(file=None, overrides={"learning_rate": 3e-4})`` gives a :class:`DDPGConfig`: the
 dataclass defaults, then the shipped ``configs/ddpg.yaml``, then a user file, then CLI
@@ -14,8 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from deconav.agents.config import ACTIVATIONS, apply, raise_first_failed, read_yaml
-from deconav.errors import ConfigError
+from deconav.agents.settings import ACTIVATIONS, TrainingEnv, apply, layered, raise_first_failed
+from deconav.envs.options import check_options
+
+CONTINUOUS = "continuous"
 
 #: Exploration noises of :attr:`DDPGConfig.action_noise`.
 NOISES = ("normal", "ou", "none")
@@ -37,23 +39,13 @@ class DDPGConfig:
     seed: int = 0
     """Seeds the network initialisation, the noise, replay sampling and the training envs."""
 
-    # -- environment (the same fields, meanings and defaults as PPO-S) -------------------------
     num_envs: int = 16
     """Parallel environments in the batched vector env (one SB3 step steps all of them)."""
-    reward: str = "default"
-    """Reward preset: ``default`` (eq. 10 plus the shaping of eq. 11-14, as PPO-S) or ``base``."""
-    reward_options: dict = dataclasses.field(default_factory=dict)
-    """Overrides of reward fields, e.g. ``{c_progress: 5.0}``."""
-    frame_stack: int = 1
-    """Observation frames stacked (1 = the latest only)."""
-    beams: int | None = None
-    """Lidar beams fed to the networks; None keeps the scenario's (24 by default)."""
-    path_hint: bool = False
-    """Observe the direction of the shortest path to the goal (not the paper's observation)."""
-    lidar_scale: str = "linear"
-    """Lidar in the observation: ``linear`` or ``log``."""
-    obstacle_tracks: int = 0
-    """Observe the k nearest moving obstacles' positions and velocities (not the paper's)."""
+    env: TrainingEnv = dataclasses.field(
+        default_factory=lambda: TrainingEnv(action_type=CONTINUOUS)
+    )
+    """The environment, as PPO-S's (:class:`~deconav.agents.settings.TrainingEnv`) but with
+    continuous actions. Its fields may also be given flat (``beams: 36``)."""
     reward_scale: float = 0.1
     """Rewards are multiplied by this for learning (as PPO's): Q-values near unit size."""
 
@@ -109,11 +101,6 @@ class DDPGConfig:
     sim_threads: int = 1
     """Threads of the simulator's compiled step (as PPO's ``sim_threads``)."""
 
-    @property
-    def action_type(self) -> str:
-        """DDPG acts on the continuous action space (read by :func:`~deconav.agents.ppo.env_options`)."""
-        return "continuous"
-
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -123,6 +110,8 @@ def validate(cfg: DDPGConfig, source: str | Path | None = None) -> DDPGConfig:
     checks = [
         (cfg.algo == "ddpg", "algo", "must be ddpg"),
         (cfg.total_steps > 0, "total_steps", "must be positive"),
+        (cfg.seed >= 0, "seed", "must be a whole number >= 0"),
+        (cfg.env.action_type == CONTINUOUS, "env.action_type", "DDPG acts continuously"),
         (cfg.num_envs >= 1, "num_envs", "must be at least 1"),
         (cfg.learning_rate > 0, "learning_rate", "must be positive"),
         (cfg.buffer_size >= cfg.num_envs, "buffer_size", "must be at least num_envs"),
@@ -141,6 +130,7 @@ def validate(cfg: DDPGConfig, source: str | Path | None = None) -> DDPGConfig:
         (cfg.sim_threads >= 1, "sim_threads", "must be at least 1"),
     ]
     raise_first_failed(checks, source)
+    check_options(cfg.env, source, "env.")
     return cfg
 
 
@@ -153,16 +143,7 @@ def config_file() -> Path:
 
 def ddpg_config(file: str | Path | None = None, overrides: dict | None = None) -> DDPGConfig:
     """Defaults, ``configs/ddpg.yaml``, ``file``, then ``overrides`` (strictly checked)."""
-    shipped = config_file()
-    cfg = apply(DDPGConfig(), read_yaml(shipped), shipped)
-    if file is not None:
-        values = read_yaml(file)
-        if "algo" in values and values["algo"] != "ddpg":
-            raise ConfigError(file, "algo", f"is {values['algo']!r} but --algo is 'ddpg'")
-        cfg = apply(cfg, values, file)
-    if overrides:
-        cfg = apply(cfg, overrides, "--set")
-    return validate(cfg, file)
+    return validate(layered(DDPGConfig(), config_file(), file, overrides, "ddpg"), file)
 
 
 def from_dict(values: dict[str, Any], source: str | Path) -> DDPGConfig:

@@ -40,7 +40,7 @@ import torch
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gaussian_nll
-from deconav.agents.config import PPOConfig, env_options, from_dict
+from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.networks import ActorCritic, log_softmax
 from deconav.agents.policy import evaluate, save_model
@@ -125,7 +125,7 @@ def collect(
     """
     configure_small_networks()
     cfg = from_dict(ppo_cfg, "imitation config")
-    env = DecoNavEnv(scenario, **env_options(cfg))
+    env = DecoNavEnv(scenario, **cfg.env.kwargs())
     ctrl = teacher(env.core)
     agent = None
     if student is not None:
@@ -291,7 +291,7 @@ def imitate(
     cfg, state = run.cfg, run.state
     icfg = ImitationConfig(**state["imitation"]) if state is not None else icfg or ImitationConfig()
     run.eval_seeds = range(cfg.eval_seed, cfg.eval_seed + icfg.eval_episodes)
-    probe = DecoNavEnv(run.scenario, **env_options(cfg))
+    probe = DecoNavEnv(run.scenario, **cfg.env.kwargs())
     obs_dim = int(probe.observation_space.shape[0])
     num_actions = int(probe.action_space.n)
     torch.manual_seed(icfg.seed)

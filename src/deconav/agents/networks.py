@@ -105,7 +105,7 @@ class ActorCritic(nn.Module):
 
     def __init__(self, obs_dim: int, num_actions: int, cfg: PPOConfig):
         super().__init__()
-        self.discrete = cfg.action_type == "discrete"
+        self.discrete = cfg.env.action_type == "discrete"
         self.aux = cfg.aux
         self.aux_to_policy = cfg.aux and cfg.aux_to_policy
         self.logvar_range = (cfg.aux_logvar_min, cfg.aux_logvar_max)

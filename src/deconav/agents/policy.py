@@ -15,8 +15,9 @@ import numpy as np
 import torch
 
 from deconav.agents import checkpoint as ckpt
-from deconav.agents.config import PPOConfig, env_options, from_dict
+from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.cpu import configure_small_networks
+from deconav.agents.ddpg_config import from_dict as ddpg_from_dict
 from deconav.agents.files import model_path
 from deconav.agents.networks import ActorCritic, sb3_actor
 from deconav.envs.episodes import EpisodeBatch, run_seeded_episodes
@@ -59,7 +60,7 @@ def evaluate(
             a = agent.greedy(head) if greedy else agent.sample(head)[0]
         return a.numpy()
 
-    return run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
+    return run_seeded_episodes(scenario, act, seeds, **cfg.env.kwargs())
 
 
 class PolicyController:
@@ -93,7 +94,7 @@ class PolicyController:
 
     def env_options(self) -> dict[str, Any]:
         """Env keyword arguments the model was trained with (reward, actions, frames, beams)."""
-        return env_options(self.config)
+        return self.config.env.kwargs()
 
     def check_env(self, obs_dim: int, source: str) -> None:
         """Refuse an environment whose observations the model cannot read."""
@@ -162,12 +163,10 @@ class DDPGController:
     """
 
     def __init__(self, path: str | Path, deterministic: bool = True, seed: int = 0):
-        from deconav.agents import ddpg_config
-
         configure_small_networks()
         self.path = model_path(path)
         saved = ckpt.load(self.path, ckpt.DDPG_MODEL_FORMAT)
-        self.config = ddpg_config.from_dict(saved["config"], self.path)
+        self.config = ddpg_from_dict(saved["config"], self.path)
         self.scenario: str = saved["scenario"]
         self.obs_dim = int(saved["obs_dim"])
         self.name = f"ddpg ({self.path})"
@@ -185,7 +184,7 @@ class DDPGController:
 
     def env_options(self) -> dict[str, Any]:
         """Env keyword arguments the model was trained with (continuous actions, reward, ...)."""
-        return env_options(self.config)
+        return self.config.env.kwargs()
 
     check_env = PolicyController.check_env
 

@@ -35,7 +35,7 @@ import torch
 
 from deconav.agents import checkpoint as ckpt
 from deconav.agents.advantages import gae, gaussian_nll, mix_advantages, redistribute
-from deconav.agents.config import PPOConfig, env_options, from_dict
+from deconav.agents.config import PPOConfig, from_dict
 from deconav.agents.networks import ActorCritic
 from deconav.agents.policy import evaluate, save_model
 from deconav.agents.policy_loss import categorical_clipped_surrogate, clipped_surrogate
@@ -77,7 +77,7 @@ def train(
     )  # fmt: skip
     cfg, final_eval = run.cfg, None
     with run, CriticThread(cfg.update_threads) as critic:
-        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **env_options(cfg))
+        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
         learner = Learner(envs, cfg)
         buf = Rollout.allocate(cfg.n_steps, cfg.num_envs, learner.obs_dim, learner.discrete)
@@ -144,7 +144,7 @@ class Learner:
 
     def __init__(self, envs: DecoNavVectorEnv, cfg: PPOConfig):
         self.cfg = cfg
-        self.discrete = cfg.action_type == "discrete"
+        self.discrete = cfg.env.action_type == "discrete"
         self.obs_dim = int(envs.single_observation_space.shape[0])
         space = envs.single_action_space
         self.num_actions = int(space.n) if self.discrete else int(space.shape[0])

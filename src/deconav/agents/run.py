@@ -27,9 +27,9 @@ import torch
 import yaml
 
 from deconav.agents import checkpoint as ckpt
-from deconav.agents.config import read_yaml
 from deconav.agents.cpu import configure_small_networks
 from deconav.agents.run_log import METRIC_COLUMNS, Progress, RunLog, StopSignal, crossed, eval_row
+from deconav.agents.settings import read_yaml
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths
 from deconav.envs.scenario import Scenario, load_scenario

@@ -28,7 +28,8 @@ import torch
 
 from deconav.agents.config import PPOConfig, train_config
 from deconav.agents.cpu import configure_small_networks
-from deconav.agents.ppo import env_options, train, training_seeds
+from deconav.agents.ppo import train
+from deconav.agents.run import training_seeds
 from deconav.bench.sim import cpu_model
 from deconav.envs.core import SUCCESS
 from deconav.envs.episodes import run_seeded_episodes
@@ -71,13 +72,13 @@ def _sb3_model(scenario: str, cfg: PPOConfig, vec: str = "batched"):
     from deconav.envs.nav_env import DecoNavEnv
 
     if vec == "batched":
-        venv = DecoNavVectorEnv(scenario, cfg.num_envs, **env_options(cfg))
+        venv = DecoNavVectorEnv(scenario, cfg.num_envs, **cfg.env.kwargs())
         venv.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
         env = SB3VecEnv(venv, reward_scale=cfg.reward_scale)
     else:
         env = make_vec_env(
             DecoNavEnv, cfg.num_envs, seed=cfg.seed,
-            env_kwargs={"scenario": scenario, **env_options(cfg)},
+            env_kwargs={"scenario": scenario, **cfg.env.kwargs()},
         )  # fmt: skip
         env = _scaled_reward(env, cfg.reward_scale)  # the same fixed scale as ours
     lr = cfg.lr
@@ -146,7 +147,7 @@ def sb3_rate(
 
 
 def _greedy_success(act, scenario: str, cfg: PPOConfig, seeds) -> float:
-    ev = run_seeded_episodes(scenario, act, seeds, **env_options(cfg))
+    ev = run_seeded_episodes(scenario, act, seeds, **cfg.env.kwargs())
     return ev.rate(SUCCESS)
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,67 +17,23 @@ from gymnasium import spaces
 
 from deconav.envs.lookahead import action_survival
 from deconav.envs.observe import COLLISION, RUNNING, SUCCESS, TIMEOUT, observe, step_rewards
+from deconav.envs.options import TRACK_VALUES, EnvOptions, ObservationLayout, check_options
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
 
-__all__ = ["COLLISION", "RUNNING", "SUCCESS", "TIMEOUT", "EnvConfig", "NavCore", "env_config"]
+__all__ = [
+    "COLLISION", "RUNNING", "SUCCESS", "TIMEOUT", "EnvConfig", "EnvOptions", "NavCore",
+    "ObservationLayout", "env_config",
+]  # fmt: skip
 
 
 @dataclass
-class EnvConfig:
-    """How the agent sees and drives the robot."""
+class EnvConfig(EnvOptions):
+    """:class:`~deconav.envs.options.EnvOptions` resolved for one env: with its reward terms."""
 
-    action_type: str = "discrete"
-    """``discrete``: ``Discrete(len(linear) * len(angular))``, index = i_v * len(angular) + i_w;
-    ``continuous``: ``Box(-1, 1, (2,))`` mapped to v = (a0 + 1) / 2 * v_max, w = a1 * w_max."""
-    linear_levels: Sequence[float] = (0.0, 0.11, 0.22)
-    """Discrete linear velocities (m/s)."""
-    angular_levels: Sequence[float] = (-1.5, -0.75, 0.0, 0.75, 1.5)
-    """Discrete angular velocities (rad/s)."""
-    frame_stack: int = 1
-    """Observation = the last k frames, oldest first (1 = no stacking)."""
-    beams: int | None = None
-    """Override the scenario's lidar beam count."""
-    path_hint: bool = False
-    """Append the direction of the shortest drivable path to the goal (the downhill direction of
-    the static map's geodesic distance, relative to the heading, / pi): what a global planner
-    gives a local one. Not the paper's observation; off by default."""
-    map_pose: bool = False
-    """Append the robot's pose on the map, as a localiser (AMCL) on the known floor plan gives
-    it: ``[x, y]`` relative to the map's centre over its half-size, and ``cos, sin`` of the
-    heading, each in [-1, 1]. Lets a policy learn where things happen in its scene (where the
-    workers turn, which passages they cross); not the paper's observation; off by default."""
-    obstacle_tracks: int = 0
-    """Append the k nearest moving obstacles as a people/cart tracker reports them, nearest
-    first: ``[seen, x / range_max, y / range_max, vx / track_speed, vy / track_speed]`` each, in
-    the robot frame (x ahead, y left), velocity over ground rotated into that frame, position of
-    the disc's centre; ``seen`` = 1 for an active disc whose surface is within the lidar's range,
-    else the row is zeros. Occlusion is ignored (a tracker that keeps a track behind another
-    obstacle). A velocity cue a single lidar frame lacks; not the paper's observation; 0 = off."""
-    action_lookahead: int = 0
-    """Append, for every discrete action, for how long it could be held without a collision:
-    ``survived steps / H`` over the next H steps, the robot on the held action's arc and the
-    tracked discs (as ``obstacle_tracks``) at constant velocity (:mod:`deconav.envs.lookahead`,
-    a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
-    discrete actions only; 0 = off."""
-    lookahead_switch: bool = False
-    """With ``action_lookahead``: after each action's first step, the best of all actions may be
-    held for the rest of the horizon (is there a way out after this action?), instead of the
-    same action throughout."""
-    lookahead_turnback: bool = False
-    """With ``action_lookahead``: append a second value per action, the same survival if every
-    tracked disc may turn back at any moment of the horizon (anywhere between ``p - u t`` and
-    ``p + u t``): the caution a constant-velocity prediction lacks where workers reverse."""
-    lookahead_reflect: bool = False
-    """With ``action_lookahead``: predict each tracked disc bouncing off the static map (the
-    simulator's own reflection) instead of passing through walls at constant velocity."""
-    lidar_scale: str = "linear"
-    """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
-    (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
-    matters); both in [0, 1]."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward terms; see :mod:`deconav.envs.reward`."""
 
@@ -97,36 +53,22 @@ def env_config(
     )
     values.pop("reward", None)
     cfg = EnvConfig(reward=rcfg, **values)
-    if cfg.action_type not in ("discrete", "continuous"):
-        raise ConfigError(None, "action_type", "use 'discrete' or 'continuous'")
-    if cfg.frame_stack < 1:
-        raise ConfigError(None, "frame_stack", "must be at least 1")
-    if not isinstance(cfg.obstacle_tracks, int) or cfg.obstacle_tracks < 0:
-        raise ConfigError(None, "obstacle_tracks", "must be a whole number >= 0")
-    if not isinstance(cfg.action_lookahead, int) or cfg.action_lookahead < 0:
-        raise ConfigError(None, "action_lookahead", "must be a whole number of steps >= 0")
-    if cfg.action_lookahead and cfg.action_type != "discrete":
-        raise ConfigError(None, "action_lookahead", "needs discrete actions (action_type)")
-    for name in ("lookahead_turnback", "lookahead_reflect"):
-        if getattr(cfg, name) and not cfg.action_lookahead:
-            raise ConfigError(None, name, "needs action_lookahead > 0")
-    if cfg.lidar_scale not in ("linear", "log"):
-        raise ConfigError(None, "lidar_scale", "use 'linear' or 'log'")
+    check_options(cfg)
     return cfg
 
 
 class NavCore:
     """N navigation tasks on one scenario: the parts of an env that are not Gymnasium plumbing.
 
-    Observation of one environment, all float32 (``frame_stack`` copies, oldest first):
-    ``[lidar / range_max (B), goal distance / goal_scale, heading error / pi, v / v_max,
-    w / w_max, previous commanded v / v_max, previous commanded w / w_max]``, then the path
-    hint (1 value), the map pose (4), the obstacle tracks (5 per track) and the action
-    lookahead (1 or 2 per action) when switched on.
+    The observation of one environment is laid out by :attr:`layout`, an
+    :class:`~deconav.envs.options.ObservationLayout` of the options: ``frame_stack`` frames,
+    oldest first, each ``[lidar (B), goal distance, heading error, v, w, previous v, previous
+    w]``, then the path hint (1 value), the map pose (4), the obstacle tracks (5 per track) and
+    the action lookahead (1 or 2 per action) when switched on; all float32 in [low, 1].
     """
 
     #: Values per obstacle track: seen, x, y, vx, vy.
-    TRACK_VALUES = 5
+    TRACK_VALUES = TRACK_VALUES
 
     def __init__(
         self,
@@ -146,20 +88,17 @@ class NavCore:
         self.num_envs = num_envs
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
-        self.pose_offset = world.lidar.beams + 6 + int(cfg.path_hint)
-        self.track_offset = self.pose_offset + 4 * int(cfg.map_pose)
-        self.lookahead_offset = self.track_offset + self.TRACK_VALUES * cfg.obstacle_tracks
+        self.layout = layout = ObservationLayout(cfg, world.lidar.beams)
+        self.pose_offset = layout["map_pose"].start
+        self.track_offset = layout["obstacle_tracks"].start
+        self.lookahead_offset = layout["action_lookahead"].start
         #: Lookahead values per frame: one per action, twice with the turn-back values.
-        self.lookahead_values = (
-            len(cfg.linear_levels) * len(cfg.angular_levels) * (1 + int(cfg.lookahead_turnback))
-            if cfg.action_lookahead
-            else 0
-        )
-        self.frame_dim = self.lookahead_offset + self.lookahead_values
+        self.lookahead_values = layout.parts["action_lookahead"].size
+        self.frame_dim = layout.frame_dim
         # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
         speeds = [d.speed[1] for d in world.discs]
         self.track_speed = max([robot.v_max, *speeds])
-        self.obs_dim = self.frame_dim * cfg.frame_stack
+        self.obs_dim = layout.obs_dim
         x0, x1, y0, y1 = world.grid.extent
         self.goal_scale = math.hypot(x1 - x0, y1 - y0)
         self.map_centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
@@ -173,16 +112,7 @@ class NavCore:
         else:
             self.action_table = None
             self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        low = np.zeros(self.frame_dim, dtype=np.float32)
-        b = world.lidar.beams
-        low[[b + 1, b + 3, b + 5]] = -1.0  # heading error, w, previous w
-        if cfg.path_hint:
-            low[b + 6] = -1.0
-        if cfg.map_pose:
-            low[self.pose_offset : self.pose_offset + 4] = -1.0
-        for k in range(cfg.obstacle_tracks):  # x, y, vx, vy of each track
-            j = self.track_offset + self.TRACK_VALUES * k
-            low[j + 1 : j + 5] = -1.0
+        low = layout.low()
         high = np.ones(self.frame_dim, dtype=np.float32)
         self.single_observation_space = spaces.Box(
             np.tile(low, cfg.frame_stack), np.tile(high, cfg.frame_stack), dtype=np.float32
@@ -240,7 +170,7 @@ class NavCore:
             r.c_clearance, r.heading_deadband, r.clearance_window, frame, phi,
         )  # fmt: skip
         if cfg.path_hint:
-            frame[:, lid.beams + 6] = self.path_heading(rows) / math.pi
+            frame[:, self.layout["path_hint"].start] = self.path_heading(rows) / math.pi
         if cfg.map_pose:
             pose = sim.pose[rows]
             j = self.pose_offset
@@ -430,6 +360,4 @@ class NavCore:
 
 
 def _with_beams(world, beams: int):
-    if beams < 1:
-        raise ConfigError(None, "beams", "must be at least 1")
     return dataclasses.replace(world, lidar=dataclasses.replace(world.lidar, beams=int(beams)))

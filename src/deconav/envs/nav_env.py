@@ -14,15 +14,18 @@ from deconav.envs.scenario import Scenario
 class DecoNavEnv(gym.Env):
     """A TurtleBot3-class robot drives to a goal in a room under construction.
 
-    **Observation** (``Box``, float32, ``beams + 6`` values per frame, ``frame_stack`` frames,
-    oldest first): lidar ranges / range_max in [0, 1]; goal distance / map diagonal in [0, 1];
-    heading error to the goal / pi in [-1, 1]; current v / v_max in [0, 1] and w / w_max in
-    [-1, 1]; the previous command, normalised the same way. Options append the direction of
-    the shortest path (``path_hint``), the nearest moving obstacles' positions and velocities
-    (``obstacle_tracks``) and how long each action could be held without a collision
-    (``action_lookahead``; with ``lookahead_turnback`` a second value per action, if the discs
-    may turn back; with ``lookahead_reflect`` the predicted discs bounce off walls), see
-    :class:`~deconav.envs.core.EnvConfig`.
+    **Observation** (``Box``, float32, ``frame_stack`` frames, oldest first; the layout is
+    :class:`~deconav.envs.options.ObservationLayout`, ``env.core.layout``): per frame the lidar
+    ranges / range_max in [0, 1] (``lidar_scale="log"``: log-scaled); goal distance / map
+    diagonal in [0, 1]; heading error to the goal / pi in [-1, 1]; current v / v_max in [0, 1]
+    and w / w_max in [-1, 1]; the previous command, normalised the same way (``beams + 6``
+    values). Options append, in this order: the direction of the shortest path (``path_hint``,
+    1 value), the robot's pose on the map (``map_pose``: x, y, cos, sin), the nearest moving
+    obstacles' positions and velocities (``obstacle_tracks``: 5 per track) and how long each
+    action could be held without a collision (``action_lookahead``: 1 per action; with
+    ``lookahead_turnback`` a second per action, if the discs may turn back; with
+    ``lookahead_switch`` the best action may follow the first step; with ``lookahead_reflect``
+    the predicted discs bounce off walls); see :class:`~deconav.envs.options.EnvOptions`.
 
     **Action**: ``Discrete(15)`` by default, index = i_v * 5 + i_w over v in {0, 0.11, 0.22} m/s
     and w in {-1.5, -0.75, 0, 0.75, 1.5} rad/s; or with ``action_type="continuous"`` a
@@ -42,9 +45,10 @@ class DecoNavEnv(gym.Env):
         render_mode: ``"rgb_array"`` to get frames from :meth:`render`.
         reward: a reward preset name (``default``, ``eq10``, ``base``), mapping or RewardConfig;
             None takes the scenario's.
-        **options: :class:`~deconav.envs.core.EnvConfig` fields (``action_type``,
-            ``frame_stack``, ``beams``, ``linear_levels``, ``angular_levels``, ``path_hint``,
-            ``obstacle_tracks``, ``action_lookahead``, ``lidar_scale``).
+        **options: :class:`~deconav.envs.options.EnvOptions` fields: ``action_type``,
+            ``linear_levels``, ``angular_levels``, ``frame_stack``, ``beams``, ``path_hint``,
+            ``map_pose``, ``obstacle_tracks``, ``action_lookahead``, ``lookahead_switch``,
+            ``lookahead_turnback``, ``lookahead_reflect``, ``lidar_scale``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}

@@ -29,7 +29,8 @@ class DecoNavVectorEnv(VectorEnv):
         num_envs: number of environments.
         seed: environment i is seeded with seed + i (also settable in ``reset(seed=...)``).
         reward: reward preset name, mapping or RewardConfig; None takes the scenario's.
-        **options: EnvConfig fields (``action_type``, ``frame_stack``, ``beams``, ...).
+        **options: :class:`~deconav.envs.options.EnvOptions` fields, as for
+            :class:`~deconav.envs.nav_env.DecoNavEnv` (whose docstring gives the observation).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
