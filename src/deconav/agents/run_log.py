@@ -35,7 +35,8 @@ class RunLog:
     logs others); ``iteration_column`` numbers the rows (DAgger's ``round``).
 
     On resume, rows after the checkpoint's iteration (written after the last checkpoint by a run
-    that then crashed) are dropped, and TensorBoard purges events after its step, so the files
+    that then crashed) are dropped, and so are TensorBoard's events after its step (rewritten
+    without them: a purge marker leaves the duplicates to readers that honour it), so the files
     read as one uninterrupted run.
     """
 
@@ -65,8 +66,9 @@ class RunLog:
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            purge = resume_step + 1 if resume_iteration is not None else None
-            self._tb = SummaryWriter(str(out / "tb"), purge_step=purge)
+            if resume_iteration is not None:
+                _drop_events_after(out / "tb", resume_step)
+            self._tb = SummaryWriter(str(out / "tb"))
 
     def write(self, row: dict[str, Any]) -> None:
         self._csv.writerow({k: _fmt(row.get(k)) for k in self.columns})
@@ -82,6 +84,24 @@ class RunLog:
         self._file.close()
         if self._tb is not None:
             self._tb.close()
+
+
+def _drop_events_after(tb: Path, step: int) -> None:
+    """Rewrite the event files in ``tb`` without the events of steps after ``step``."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.summary.writer.event_file_writer import EventFileWriter
+
+    for path in sorted(tb.glob("events.out.tfevents.*")):
+        events = list(EventFileLoader(str(path)).Load())
+        keep = [e for e in events if e.step <= step or not e.HasField("summary")]
+        if len(keep) == len(events):
+            continue
+        writer = EventFileWriter(str(tb), filename_suffix=".resumed")
+        for event in keep:
+            if not event.HasField("file_version"):  # the writer starts with its own
+                writer.add_event(event)
+        writer.close()
+        path.unlink()
 
 
 def _is_number(v: Any) -> bool:
