@@ -31,7 +31,6 @@ with the default robot, lidar and episode rules.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from deconav import yaml_io
+from deconav.envs.fields import fill_dataclass
 from deconav.envs.reward import reward_config
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim.grid import OccupancyGrid, load_map_server, rasterize
@@ -191,48 +191,6 @@ def _load_raw(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     return data
 
 
-def _fill(cls: type, values: Any, source: Path, section: str, **extra: Any) -> Any:
-    """Build dataclass ``cls`` from a mapping, checking names and types field by field."""
-    if values is None:
-        values = {}
-    if not isinstance(values, Mapping):
-        raise ConfigError(source, section, f"expected a mapping, got {values!r}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = dict(extra)
-    for key, value in values.items():
-        where = f"{section}.{key}"
-        if key not in fields:
-            raise ConfigError(source, where, f"unknown field; known: {', '.join(fields)}")
-        default = fields[key].default
-        kwargs[key] = _coerce(value, default, source, where)
-    try:
-        return cls(**kwargs)
-    except TypeError as exc:
-        raise ConfigError(source, section, str(exc)) from None
-    except ConfigError as exc:  # the spec's own check: add the file
-        raise ConfigError(source, exc.field, exc.problem) from None
-
-
-def _coerce(value: Any, default: Any, source: Path, where: str) -> Any:
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(source, where, f"expected true or false, got {value!r}")
-        return value
-    if isinstance(default, int) and not isinstance(default, bool):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, where, f"expected an integer, got {value!r}")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-            raise ConfigError(source, where, f"expected a number, got {value!r}")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(source, where, f"expected a string, got {value!r}")
-        return value
-    return value  # lists and tuples are checked by the section's own validation
-
-
 def _number_list(value: Any, n: int | None, source: Path, where: str) -> list[float]:
     ok = isinstance(value, (list, tuple)) and (n is None or len(value) == n)
     if ok:
@@ -334,7 +292,7 @@ def _discs(items: Any, source: Path) -> list[DiscSpec]:
     out = []
     for i, item in enumerate(items):
         where = f"moving_obstacles[{i}]"
-        d = _fill(DiscSpec, item, source, where)
+        d = fill_dataclass(DiscSpec, item, source, where)
         if d.motion not in MOTIONS:
             raise ConfigError(source, f"{where}.motion", f"use one of {', '.join(MOTIONS)}")
         speed = d.speed
@@ -383,8 +341,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
     path = resolve(name_or_path)
     raw = _load_raw(path)
-    robot = _fill(RobotSpec, raw.get("robot"), path, "robot")
-    lidar = _fill(LidarSpec, raw.get("lidar"), path, "lidar")
+    robot = fill_dataclass(RobotSpec, raw.get("robot"), path, "robot")
+    lidar = fill_dataclass(LidarSpec, raw.get("lidar"), path, "lidar")
     ep_raw = dict(raw.get("episode") or {}) if isinstance(raw.get("episode"), dict) else None
     if ep_raw is None and raw.get("episode") is not None:
         raise ConfigError(path, "episode", "expected a mapping")
@@ -392,7 +350,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     rooms = _rooms(raw.get("rooms"), path)
     starts = _regions(ep_raw.pop("start_regions", None), path, "episode.start_regions", rooms)
     goals = _regions(ep_raw.pop("goal_regions", None), path, "episode.goal_regions", rooms)
-    episode = _fill(EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals)
+    episode = fill_dataclass(
+        EpisodeSpec, ep_raw, path, "episode", start_regions=starts, goal_regions=goals
+    )
     discs = _discs(raw.get("moving_obstacles"), path)
     _check_ranges(path, robot, lidar, episode, discs)
     recipe = sites.site_recipe(raw, path, robot)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from deconav.envs.fields import fill_dataclass
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim.clutter import ClutterParams, Plan
 from deconav.sim.crowd import CrowdParams
@@ -52,14 +53,12 @@ def check_episode_seed(seed: int) -> int:
 
 def _params(cls: type, values: Any, source: Path, section: str, skip: tuple[str, ...] = ()):
     """``cls`` from a YAML mapping: known fields only, ``[low, high]`` lists as tuples."""
-    from deconav.envs.scenario import _fill  # the loader's field-by-field type checks
-
     if values is None:
         values = {}
     if not isinstance(values, Mapping):
         raise ConfigError(source, section, f"expected a mapping, got {values!r}")
     values = {k: v for k, v in values.items() if k not in skip}
-    obj = _fill(cls, values, source, section)
+    obj = fill_dataclass(cls, values, source, section)
     for f in dataclasses.fields(cls):
         v = getattr(obj, f.name)
         if isinstance(f.default, tuple):
@@ -158,11 +157,3 @@ def preview(recipe: SiteRecipe, robot: RobotSpec, dt: float) -> SiteLayout:
     if key not in _RECENT:
         _RECENT[key] = site_layout(0, recipe, robot.collision_radius, dt)
     return _RECENT[key]
-
-
-def is_site(scenario) -> bool:
-    """Whether ``scenario`` (a name, a path or a Scenario) draws its layout per episode."""
-    from deconav.envs.scenario import Scenario, load_scenario
-
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    return sc.site is not None
