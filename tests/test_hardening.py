@@ -446,3 +446,30 @@ def test_geodesic_resolution_limited(tmp_path, capsys):
     )
     err = cli_error(capsys, ["eval", str(tmp_path / "g.yaml"), "goal-seeker", "--episodes", "1"])
     assert "geodesic_resolution" in err and "limit" in err
+
+
+# -- training configs (the trainer's side of the same guards) --------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--set", "num_envs=.inf"], "num_envs: expected a finite number"),
+        (["--set", "lr=.nan"], "lr: expected a finite number"),
+        (["--config", "{tmp}"], "is a directory"),
+        (["--config", "{tmp}/list.yaml"], "expected a mapping"),
+        (["--config", "{tmp}/deep.yaml"], "nested too deeply"),
+        (["--set", "lr=1e-3", "--set", "init_model={tmp}/nomodel.pt"], "model: missing"),
+    ],
+)
+def test_bad_training_configs_are_one_line(tmp_path, capsys, argv, needle):
+    (tmp_path / "list.yaml").write_text("- lr: 0.001\n")
+    (tmp_path / "deep.yaml").write_text("[" * 10000)
+    saved = torch.load(MODEL, weights_only=True)
+    saved.pop("model")
+    torch.save(saved, tmp_path / "nomodel.pt")
+    out = tmp_path / "run"
+    args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    err = cli_error(capsys, ["train", "env1-static", "--steps", "64", "--out", str(out), *args])
+    assert needle in err, err
+    assert not out.exists(), "a refused start leaves no run directory"

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from deconav.agents.files import check_model_file
 from deconav.errors import DecoNavError
 
 #: Written into every file; a file with another format is refused.
@@ -121,6 +122,7 @@ def load_weights(
     file = Path(path)
     file = file / "model.pt" if file.is_dir() else file
     saved = load(file, MODEL_FORMAT)
+    check_model_file(file)  # every key there, sizes sane, weights finite
     if (int(saved["obs_dim"]), int(saved["num_actions"])) != (obs_dim, num_actions):
         raise DecoNavError(
             f"{file}: {field}: the model reads {saved['obs_dim']} values and has "

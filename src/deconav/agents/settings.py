@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from deconav import yaml_io
 from deconav.envs.options import EnvOptions
 from deconav.errors import ConfigError
 
@@ -44,26 +44,9 @@ class TrainingEnv(EnvOptions):
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from ``path`` (one clear line if missing, unreadable or no mapping)."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(path, None, "no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(path, None, "is a directory, expected a YAML file") from None
-    except OSError as exc:
-        raise ConfigError(path, None, f"cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise ConfigError(path, None, "not a text file") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(path, None, f"malformed YAML: {str(exc).splitlines()[0]}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        kind = type(data).__name__
-        raise ConfigError(path, None, f"expected a mapping of settings, found a {kind}")
-    return data
+    """A YAML mapping of settings from ``path`` (one clear line if missing, a directory,
+    unreadable, malformed or not a mapping; ``1e-3`` read as a number)."""
+    return yaml_io.read_mapping(path, "config file")
 
 
 def layered(
@@ -95,8 +78,8 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
         if not sep or not key:
             raise ConfigError("--set", item, "expected KEY=VALUE")
         try:
-            out[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
+            out[key.strip()] = yaml_io.loads(text, "--set")
+        except ConfigError:
             raise ConfigError("--set", key, f"cannot read value {text!r}") from None
     return out
 
@@ -177,6 +160,8 @@ def _number(key: str, value: Any, source) -> int | float:
             value = float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(source, key, f"expected a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(source, key, f"expected a finite number, got {value!r}")
     return value
 
 
