@@ -226,12 +226,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.what == "sim":
         from deconav.bench.sim import main
 
-        main(as_json=args.json, quick=args.quick, peer=not args.no_peer)
+        main(as_json=args.json, quick=args.quick, peer=not args.no_peer, busy=not args.no_busy)
         return 0
     if args.what == "train":
         from deconav.bench.train import main as train_main
 
-        train_main(as_json=args.json, quick=args.quick, peer=not args.no_peer)
+        train_main(
+            as_json=args.json, quick=args.quick, peer=not args.no_peer, busy=not args.no_busy
+        )
         return 0
     raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
@@ -330,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
     b.add_argument("--no-peer", action="store_true", help="skip the peer (IR-SIM / SB3)")
+    b.add_argument("--no-busy", action="store_true", help="skip the rates beside one busy process")
     b.set_defaults(func=_cmd_bench)
     return p
 

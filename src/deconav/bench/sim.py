@@ -15,6 +15,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -32,6 +33,37 @@ def _median_rate(fn, work: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
+def sim_stepper(
+    scenario: str = "env2-dynamic",
+    beams: int = 24,
+    num_envs: int = 1024,
+    seed: int = 0,
+    lidar_method: str = "auto",
+) -> Callable[[int], None]:
+    """``run(k)``: ``k`` steps of a fresh :class:`BatchSim` under random but fixed commands,
+    finished episodes reset as in training (the loop :func:`sim_rate` times).
+
+    The simulator takes the thread count in force when this is called (see
+    :func:`deconav.sim.set_sim_threads`)."""
+    sc = load_scenario(scenario)
+    world = dataclasses.replace(sc.world, lidar=dataclasses.replace(sc.world.lidar, beams=beams))
+    sim = BatchSim(world, num_envs, seed=seed, lidar_method=lidar_method)
+    sim.reset()
+    rng = np.random.default_rng(seed)
+    cmds = [
+        np.c_[rng.uniform(0, 0.22, num_envs), rng.uniform(-1.5, 1.5, num_envs)] for _ in range(32)
+    ]
+
+    def run(k: int) -> None:
+        for j in range(k):
+            sim.step(cmds[j & 31])
+            done = sim.collided | sim.reached | sim.truncated
+            if done.any():
+                sim.reset(done)
+
+    return run
+
+
 def sim_rate(
     scenario: str = "env2-dynamic",
     beams: int = 24,
@@ -42,45 +74,98 @@ def sim_rate(
     lidar_method: str = "auto",
 ) -> float:
     """Env-steps/s of :class:`BatchSim` alone (kinematics, discs, collision, lidar, resets)."""
-    sc = load_scenario(scenario)
-    world = dataclasses.replace(sc.world, lidar=dataclasses.replace(sc.world.lidar, beams=beams))
-    sim = BatchSim(world, num_envs, seed=seed, lidar_method=lidar_method)
-    sim.reset()
-    rng = np.random.default_rng(seed)
-    cmds = [
-        np.c_[rng.uniform(0, 0.22, num_envs), rng.uniform(-1.5, 1.5, num_envs)] for _ in range(32)
-    ]
+    run = sim_stepper(scenario, beams, num_envs, seed, lidar_method)
     iters = max(10, min_steps // num_envs)
-
-    def run() -> None:
-        for k in range(iters):
-            sim.step(cmds[k & 31])
-            done = sim.collided | sim.reached | sim.truncated
-            if done.any():
-                sim.reset(done)
-
-    run()  # warm-up (compilation is cached on disk, but caches and threads need a start)
-    return _median_rate(run, iters * num_envs, repeats)
+    run(iters)  # warm-up (compilation is cached on disk, but caches and threads need a start)
+    return _median_rate(lambda: run(iters), iters * num_envs, repeats)
 
 
-def vector_env_rate(
-    scenario: str = "env2-dynamic", num_envs: int = 64, min_steps: int = 200_000, repeats: int = 3
-) -> float:
-    """Env-steps/s through the Gymnasium vector API (observations, rewards, autoreset)."""
+def timed_rate(run: Callable[[int], None], num_envs: int, seconds: float) -> float:
+    """Env-steps/s of ``run`` (a :func:`sim_stepper`) over at least ``seconds`` of wall time.
+
+    A fixed time, not a fixed number of steps: beside a busy process a collapsed thread pool
+    can be 16x slower, and a fixed amount of work would then take minutes."""
+    steps = 0
+    t0 = time.perf_counter()
+    while (elapsed := time.perf_counter() - t0) < seconds:
+        run(8)
+        steps += 8
+    return steps * num_envs / elapsed
+
+
+def vector_env_stepper(scenario: str = "env2-dynamic", num_envs: int = 64) -> Callable[[int], None]:
+    """``run(k)``: ``k`` steps of a fresh Gymnasium vector env under random but fixed actions
+    (observations, rewards, autoreset); threads as :func:`sim_stepper`."""
     from deconav.envs.vector_env import DecoNavVectorEnv
 
     env = DecoNavVectorEnv(scenario, num_envs=num_envs, seed=0)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     acts = [rng.integers(0, env.single_action_space.n, num_envs) for _ in range(32)]
+
+    def run(k: int) -> None:
+        for j in range(k):
+            env.step(acts[j & 31])
+
+    return run
+
+
+def vector_env_rate(
+    scenario: str = "env2-dynamic", num_envs: int = 64, min_steps: int = 200_000, repeats: int = 3
+) -> float:
+    """Env-steps/s through the Gymnasium vector API (observations, rewards, autoreset)."""
+    run = vector_env_stepper(scenario, num_envs)
     iters = max(10, min_steps // num_envs)
+    run(iters)
+    return _median_rate(lambda: run(iters), iters * num_envs, repeats)
 
-    def run() -> None:
-        for k in range(iters):
-            env.step(acts[k & 31])
 
-    run()
-    return _median_rate(run, iters * num_envs, repeats)
+#: The busy measurements: (what, beams, num_envs); "sim" is BatchSim alone, "vector" the
+#: Gymnasium vector API.
+BUSY_CASES = (("sim", 24, 256), ("sim", 24, 1024), ("vector", 24, 64))
+
+
+def busy_rates(seconds: float = 1.0, repeats: int = 3) -> list[dict[str, Any]]:
+    """The simulator with this process's thread settings against one thread, quiet and beside
+    one CPU-bound process that this starts and stops, on env2-dynamic (:data:`BUSY_CASES`).
+
+    Both run in this process, alternated within each round (:func:`deconav.bench.busy.alternate`),
+    so the ratios between them are fair to whatever else the machine runs; ``seconds`` per timed
+    window (after a warm-up of the same length) bounds the time however slow a setting gets.
+    """
+    return [_busy_case(what, beams, n, seconds, repeats) for what, beams, n in BUSY_CASES]
+
+
+def _busy_case(what: str, beams: int, n: int, seconds: float, repeats: int) -> dict[str, Any]:
+    from deconav.bench.busy import alternate
+    from deconav.sim import set_sim_threads
+
+    def make() -> Callable[[int], None]:
+        if what == "sim":
+            return sim_stepper("env2-dynamic", beams, n)
+        return vector_env_stepper("env2-dynamic", n)
+
+    runs = {"configured": make()}
+    previous = set_sim_threads(1)  # built now, the second one steps on the calling thread
+    try:
+        runs["one_thread"] = make()
+    finally:
+        set_sim_threads(previous)
+
+    def measure(name: str, busy: bool) -> float:
+        timed_rate(runs[name], n, seconds)  # warm-up (caches, and the competitor at full speed)
+        return timed_rate(runs[name], n, seconds)
+
+    res = alternate(measure, list(runs), repeats)
+    row: dict[str, Any] = {"what": what, "beams": beams, "num_envs": n}
+    for cond in ("quiet", "busy"):
+        row[cond] = {name: res[name][cond] for name in runs}
+        pairs = zip(
+            res["configured"][f"{cond}_runs"], res["one_thread"][f"{cond}_runs"], strict=True
+        )
+        row[cond]["ratio"] = statistics.median(a / b for a, b in pairs)
+    row["busy_vs_quiet"] = row["busy"]["configured"] / row["quiet"]["configured"]
+    return row
 
 
 _FIRST_CALL = """
@@ -104,9 +189,12 @@ def first_call_seconds(repeats: int = 3) -> float:
     return statistics.median(times)
 
 
-def run_sim_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
-    """All ``deconav bench sim`` measurements as one JSON-able dict."""
+def run_sim_bench(quick: bool = False, peer: bool = True, busy: bool = True) -> dict[str, Any]:
+    """All ``deconav bench sim`` measurements as one JSON-able dict (``busy``: also
+    :func:`busy_rates`)."""
     import numba
+
+    from deconav.sim import threads
 
     steps = 50_000 if quick else 200_000
     repeats = 1 if quick else 3
@@ -114,6 +202,8 @@ def run_sim_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
         "machine": {
             "cpu": cpu_model(),
             "threads": numba.get_num_threads(),
+            "threading_layer": numba.threading_layer(),
+            "pool_defaults_applied": dict(threads.applied),
             "python": platform.python_version(),
             "numba": numba.__version__,
         },
@@ -139,6 +229,8 @@ def run_sim_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     results["floor20_b24_n256"] = sim_rate("floor20-static", 24, 256, steps, repeats)
     results["vector_env_b24_n64"] = vector_env_rate("env2-dynamic", 64, steps, repeats)
     results["first_call_s"] = first_call_seconds(1 if quick else 3)
+    if busy:
+        results["busy"] = busy_rates(seconds=0.3 if quick else 1.0, repeats=1 if quick else 3)
     if peer:
         results["peer"] = _peer(results, quick)
     return results
@@ -190,7 +282,9 @@ def _peer(results: dict[str, Any], quick: bool) -> dict[str, Any]:
 def format_table(results: dict[str, Any]) -> str:
     lines = [
         f"deconav bench sim  ({results['date']}, {results['machine']['cpu']}, "
-        f"{results['machine']['threads']} threads)",
+        f"{results['machine']['threads']} threads, numba "
+        f"{results['machine'].get('threading_layer', '?')} layer, deconav's pool defaults "
+        f"{results['machine'].get('pool_defaults_applied', {})})",
         "",
         "scenario env2-dynamic, BatchSim alone (env-steps/s, median):",
         f"{'beams':>6} {'num_envs':>9} {'steps/s':>14}",
@@ -210,6 +304,7 @@ def format_table(results: dict[str, Any]) -> str:
         f"{results['vector_env_b24_n64']:,.0f} steps/s",
         f"first call in a new process (cache warm):             {results['first_call_s']:.2f} s",
     ]
+    lines += _format_busy(results.get("busy", []))
     peer = results.get("peer")
     if peer:
         lines.append("")
@@ -224,6 +319,28 @@ def format_table(results: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(as_json: bool = False, quick: bool = False, peer: bool = True) -> None:
-    results = run_sim_bench(quick=quick, peer=peer)
+def _format_busy(rows: list[dict[str, Any]]) -> list[str]:
+    if not rows:
+        return []
+    lines = [
+        "",
+        "quiet and beside one busy process (started and stopped by the benchmark), env2-dynamic;",
+        "alternated in one run, so the ratios hold while other work on the machine varies:",
+        f"{'':>22} {'quiet':>11} {'1 thread':>11} {'ratio':>6} {'busy':>11} {'1 thread':>11} "
+        f"{'ratio':>6}",
+    ]
+    for r in rows:
+        q, b = r["quiet"], r["busy"]
+        name = (
+            f"{'BatchSim' if r['what'] == 'sim' else 'vector API'} B={r['beams']} N={r['num_envs']}"
+        )
+        lines.append(
+            f"{name:>22} {q['configured']:>11,.0f} {q['one_thread']:>11,.0f} {q['ratio']:>6.2f} "
+            f"{b['configured']:>11,.0f} {b['one_thread']:>11,.0f} {b['ratio']:>6.2f}"
+        )
+    return lines
+
+
+def main(as_json: bool = False, quick: bool = False, peer: bool = True, busy: bool = True) -> None:
+    results = run_sim_bench(quick=quick, peer=peer, busy=busy)
     print(json.dumps(results, indent=2) if as_json else format_table(results))

@@ -19,6 +19,8 @@ import dataclasses
 import json
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from typing import Any
@@ -253,6 +255,124 @@ def run_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
     return res
 
 
+#: The SB3 flow's settings: name -> (environment changes, code run before anything is imported).
+SB3_FLOW_SETTINGS = {
+    "defaults": ({}, ""),
+    "numba_one_thread": ({"NUMBA_NUM_THREADS": "1"}, ""),
+    # numba's pool started before deconav's import, so as it ran before deconav's defaults.
+    "pool_as_before": ({}, "import numba; numba.get_num_threads()"),
+}
+
+_SB3_FLOW = """
+{before}
+import json, time
+import gymnasium as gym
+from stable_baselines3 import PPO
+import deconav.envs  # registers deconav/<scenario>-v0
+from deconav.agents.sb3_vec_env import SB3VecEnv
+venv = gym.make_vec("deconav/{scenario}-v0", num_envs={num_envs},
+                    vectorization_mode="vector_entry_point")
+model = PPO("MlpPolicy", SB3VecEnv(venv, seed=0), n_steps={n_steps}, batch_size={batch},
+            n_epochs={epochs}, seed=0, device="cpu", verbose=0)
+model.learn(total_timesteps={warmup})
+t0 = time.perf_counter()
+model.learn(total_timesteps={steps}, reset_num_timesteps=False)
+print(json.dumps({{"rate": {steps} / (time.perf_counter() - t0)}}))
+"""
+
+
+def sb3_flow_rate(
+    setting: str,
+    scenario: str = "env2-dynamic",
+    steps: int = 16_384,
+    num_envs: int = 256,
+    n_steps: int = 32,
+) -> float:
+    """Env-steps/s of an SB3 user's PPO on deconav's native vector env, in a fresh process.
+
+    The flow as a user writes it: ``gym.make_vec(..., vectorization_mode="vector_entry_point")``
+    behind :class:`~deconav.agents.sb3_vec_env.SB3VecEnv`, SB3's ``MlpPolicy`` and torch at
+    their defaults (torch takes every core), ``num_envs`` x ``n_steps`` per rollout, 4 epochs of
+    minibatches of 2048; one rollout and update of warm-up, then ``steps`` timed.
+
+    Args:
+        setting: a key of :data:`SB3_FLOW_SETTINGS` (numba's pool for the process).
+        scenario, steps, num_envs, n_steps: what is trained and for how long.
+    """
+    from deconav.sim.threads import POOL_VARS
+
+    changes, before = SB3_FLOW_SETTINGS[setting]
+    # As a user who set none of the pool's variables, but for the setting's own.
+    env = {k: v for k, v in os.environ.items() if k not in POOL_VARS}
+    env.update(changes)
+    code = _SB3_FLOW.format(
+        before=before, scenario=scenario, num_envs=num_envs, n_steps=n_steps,
+        batch=min(2048, num_envs * n_steps), epochs=4, warmup=num_envs * n_steps, steps=steps,
+    )  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True
+    )
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["rate"])
+
+
+def run_busy_train_bench(quick: bool = False, peer: bool = True) -> dict[str, Any]:
+    """Training quiet and beside one CPU-bound process that the benchmark starts and stops.
+
+    - ``ours``: our PPO as configured (the throughput configuration, env1-static) and with
+      ``update_threads = 1``, in this process;
+    - ``sb3_flow``: :func:`sb3_flow_rate` on env2-dynamic, N = 256, with deconav's defaults,
+      with ``NUMBA_NUM_THREADS=1`` and with the pool as it ran before the defaults (only with
+      ``peer``: SB3 is an optional extra).
+
+    Every setting is alternated with the others within a round (medians over rounds; the
+    ratios are taken within a round, so they hold while other work on the machine varies).
+    """
+    from deconav.bench.busy import alternate
+
+    repeats = 1 if quick else 3
+    ours_steps = 16_384 if quick else 40_960
+    flow_steps = 8_192 if quick else 16_384
+    ours = {
+        "ours": lambda: ours_rate("env1-static", ours_steps, **THROUGHPUT),
+        "ours_update_threads_1": lambda: ours_rate(
+            "env1-static", ours_steps, update_threads=1, **THROUGHPUT
+        ),
+    }
+    res: dict[str, Any] = {"ours": alternate(lambda name, busy: ours[name](), list(ours), repeats)}
+    if not peer:
+        return res
+    flow = res["sb3_flow"] = alternate(
+        lambda name, busy: sb3_flow_rate(name, steps=flow_steps), list(SB3_FLOW_SETTINGS), repeats
+    )
+    for cond in ("quiet", "busy"):
+        pairs = zip(
+            flow["defaults"][f"{cond}_runs"], flow["numba_one_thread"][f"{cond}_runs"], strict=True
+        )
+        flow[f"{cond}_defaults_vs_one_thread"] = statistics.median(a / b for a, b in pairs)
+    return res
+
+
+def _format_busy(busy: dict[str, Any]) -> list[str]:
+    lines = [
+        "quiet and beside one busy process (started and stopped by the benchmark), alternated "
+        "in one run (env-steps/s, medians):"
+    ]
+    for name, r in busy["ours"].items():
+        lines.append(f"  {name:<24} quiet {r['quiet']:>9,.0f}   busy {r['busy']:>9,.0f}")
+    flow = busy.get("sb3_flow")
+    if flow is None:
+        return lines
+    lines.append("  SB3 PPO on gym.make_vec(env2-dynamic, N=256, vector_entry_point):")
+    for name in SB3_FLOW_SETTINGS:
+        r = flow[name]
+        lines.append(f"    {name:<22} quiet {r['quiet']:>9,.0f}   busy {r['busy']:>9,.0f}")
+    lines.append(
+        f"    defaults / NUMBA_NUM_THREADS=1: quiet {flow['quiet_defaults_vs_one_thread']:.2f}, "
+        f"busy {flow['busy_defaults_vs_one_thread']:.2f}"
+    )
+    return lines
+
+
 def format_table(res: dict[str, Any]) -> str:
     lines = [
         f"deconav bench train  ({res['date']}, {res['machine']['cpu']})",
@@ -283,9 +403,13 @@ def format_table(res: dict[str, Any]) -> str:
             for seed, curve in curves.items():
                 pts = "  ".join(f"{s // 1000}k:{p:.0%}" for s, p in curve)
                 lines.append(f"  {who:>4} seed {seed}: {pts}")
+    if "busy" in res:
+        lines += _format_busy(res["busy"])
     return "\n".join(lines)
 
 
-def main(as_json: bool = False, quick: bool = False, peer: bool = True) -> None:
+def main(as_json: bool = False, quick: bool = False, peer: bool = True, busy: bool = True) -> None:
     res = run_train_bench(quick=quick, peer=peer)
+    if busy:
+        res["busy"] = run_busy_train_bench(quick=quick, peer=peer)
     print(json.dumps(res, indent=2) if as_json else format_table(res))
