@@ -85,7 +85,6 @@ def test_a_user_threading_layer_wins(changes):
     report, spins = _run(changes)
     assert report["layer"] == "workqueue"
     assert spins is None  # no OpenMP runtime loaded
-    assert report["applied"]["layer_priority"] is None
     assert report["applied"]["wait_policy"] is None
 
 
@@ -104,4 +103,18 @@ def test_omp_num_threads_sets_the_simulator_threads_unless_numba_num_threads_is_
 def test_a_pool_started_before_deconav_is_left_as_it_started():
     report, spins = _run({}, before="import numba; numba.get_num_threads()")
     assert spins == 300_000  # libgomp's own default: deconav came too late, and changed nothing
-    assert report["applied"] == {"wait_policy": None, "layer_priority": None, "threads": None}
+    assert report["applied"] == {"wait_policy": None, "threads": None}
+
+
+def test_an_unknown_threading_layer_is_one_error_line():
+    env = {k: v for k, v in os.environ.items() if k not in POOL_VARS}
+    env["NUMBA_THREADING_LAYER"] = "nonsense"
+    out = subprocess.run(
+        [sys.executable, "-m", "deconav.cli", "scenarios"],
+        env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        "deconav: error: NUMBA_THREADING_LAYER=nonsense: numba cannot start it (The threading "
+        "layer requested 'nonsense' is unknown to Numba.)"
+    ]

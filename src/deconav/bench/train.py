@@ -339,17 +339,26 @@ def run_busy_train_bench(quick: bool = False, peer: bool = True) -> dict[str, An
         ),
     }
     res: dict[str, Any] = {"ours": alternate(lambda name, busy: ours[name](), list(ours), repeats)}
-    if not peer:
-        return res
-    flow = res["sb3_flow"] = alternate(
-        lambda name, busy: sb3_flow_rate(name, steps=flow_steps), list(SB3_FLOW_SETTINGS), repeats
+    if peer:
+        res["sb3_flow"] = sb3_flow_busy(flow_steps, repeats)
+    return res
+
+
+def sb3_flow_busy(steps: int = 16_384, repeats: int = 3) -> dict[str, Any]:
+    """:func:`sb3_flow_rate` for every one of :data:`SB3_FLOW_SETTINGS`, quiet and beside one
+    busy process, alternated; with the defaults' median ratio to ``NUMBA_NUM_THREADS=1`` per
+    condition (taken within each round)."""
+    from deconav.bench.busy import alternate
+
+    flow = alternate(
+        lambda name, busy: sb3_flow_rate(name, steps=steps), list(SB3_FLOW_SETTINGS), repeats
     )
     for cond in ("quiet", "busy"):
         pairs = zip(
             flow["defaults"][f"{cond}_runs"], flow["numba_one_thread"][f"{cond}_runs"], strict=True
         )
         flow[f"{cond}_defaults_vs_one_thread"] = statistics.median(a / b for a, b in pairs)
-    return res
+    return flow
 
 
 def _format_busy(busy: dict[str, Any]) -> list[str]:

@@ -16,15 +16,15 @@ anything of deconav starts the pool:
 - the wait policy: ``OMP_WAIT_POLICY=PASSIVE`` is put into the environment while numba loads
   its OpenMP runtime (which reads it then, once per process) and taken out again afterwards, so
   that torch's own OpenMP runtime and child processes see the environment the user gave;
-- the threading layer: numba's default order prefers ``tbb`` when it is installed; deconav asks
-  for ``omp`` first (the measured one), then ``tbb``, then ``workqueue``;
 - ``OMP_NUM_THREADS`` (numba reads only ``NUMBA_NUM_THREADS``): if only it is set, the
   simulator uses that many threads (at most numba's pool) on the importing thread.
 
+The threading layer stays numba's choice (``omp`` here; ``tbb`` first where it is installed,
+whose workers measured as well beside a busy process, and ``workqueue`` is not thread-safe).
+
 The user's choice always wins: a set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` leaves the wait
-policy alone, a set ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY`` (or a
-layer assigned in ``numba.config`` before the import) the layer, a set ``NUMBA_NUM_THREADS`` the
-thread count; and a pool started before deconav was imported (``numba.get_num_threads()``, a
+policy alone, a set ``NUMBA_NUM_THREADS`` the thread count, ``NUMBA_THREADING_LAYER`` is
+numba's own; and a pool started before deconav was imported (``numba.get_num_threads()``, a
 parallel function of one's own) is left exactly as it started. Jobs that run side by side
 should still take one thread each (:func:`deconav.sim.set_sim_threads`, ``sim_threads: 1``).
 """
@@ -38,14 +38,19 @@ from typing import Any
 import numba
 from numba.np.ufunc import parallel as _numba_parallel
 
-#: deconav's preferred threading layers, in order (numba's own order starts with tbb).
-LAYER_PRIORITY = ["omp", "tbb", "workqueue"]
+from deconav.errors import DecoNavError
+
 #: The wait policy numba's OpenMP workers get unless the user chose one.
 WAIT_POLICY = "PASSIVE"
 _USER_WAIT = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
-_USER_LAYER = ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
 #: Every environment variable by which a user chooses the pool (each one wins over a default).
-POOL_VARS = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", *_USER_LAYER, *_USER_WAIT)
+POOL_VARS = (
+    "NUMBA_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "NUMBA_THREADING_LAYER",
+    "NUMBA_THREADING_LAYER_PRIORITY",
+    *_USER_WAIT,
+)
 
 #: What :func:`configure_thread_pool` applied in this process (empty before it ran).
 applied: dict[str, Any] = {}
@@ -66,23 +71,24 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
         environ: the process environment to read the user's settings from and to set the wait
             policy in while the pool starts (``os.environ``; another mapping only in tests).
 
-    Returns what was applied: ``{"wait_policy": ..., "layer_priority": ..., "threads": ...}``,
-    each None where the user's setting (or an already started pool) was kept.
+    Returns what was applied: ``{"wait_policy": ..., "threads": ...}``, each None where the
+    user's setting (or an already started pool, or a layer without OpenMP) was kept.
     """
     if applied:
         return applied
     env = os.environ if environ is None else environ
-    result: dict[str, Any] = {"wait_policy": None, "layer_priority": None, "threads": None}
+    result: dict[str, Any] = {"wait_policy": None, "threads": None}
     if not _numba_parallel._is_initialized:
-        user_layer = any(v in env for v in _USER_LAYER)
-        if not user_layer and str(numba.config.THREADING_LAYER).lower() == "default":
-            numba.config.THREADING_LAYER_PRIORITY = list(LAYER_PRIORITY)
-            result["layer_priority"] = list(LAYER_PRIORITY)
         set_wait = not any(v in env for v in _USER_WAIT)
         if set_wait:
             env["OMP_WAIT_POLICY"] = WAIT_POLICY
         try:
             numba.get_num_threads()  # starts the pool: loads the layer, which reads the policy
+        except ValueError as exc:  # no such layer, or its library is missing
+            layer = env.get("NUMBA_THREADING_LAYER", numba.config.THREADING_LAYER)
+            reason = " ".join(str(exc).split())
+            msg = f"NUMBA_THREADING_LAYER={layer}: numba cannot start it ({reason})"
+            raise DecoNavError(msg) from exc
         finally:
             if set_wait:
                 del env["OMP_WAIT_POLICY"]
