@@ -118,3 +118,14 @@ def test_alternate_measures_every_name_quiet_and_busy_in_turning_order():
     ]  # fmt: skip
     assert res["a"]["quiet"] == 2.0 and res["a"]["busy"] == 1.0
     assert res["b"]["quiet_runs"] == [4.0, 4.0] and res["b"]["busy"] == 2.0
+
+
+@linux_only
+def test_the_simulator_busy_case_reports_both_settings_and_leaves_no_process():
+    from deconav.bench.sim import _busy_case
+
+    row = _busy_case("sim", 24, 16, seconds=0.01, repeats=1)
+    for cond in ("quiet", "busy"):
+        assert set(row[cond]) == {"configured", "one_thread", "ratio"}
+        assert row[cond]["ratio"] == row[cond]["configured"] / row[cond]["one_thread"]
+    assert not _children()
