@@ -118,3 +118,39 @@ def test_an_unknown_threading_layer_is_one_error_line():
         "deconav: error: NUMBA_THREADING_LAYER=nonsense: numba cannot start it (The threading "
         "layer requested 'nonsense' is unknown to Numba.)"
     ]
+
+
+_BESIDE_TORCH = """
+import json, os, torch
+torch.set_num_threads({torch_threads})
+from deconav.sim import BatchSim, threads
+from deconav.envs.scenario import load_scenario
+sim = BatchSim(load_scenario("env1-static").world, 64, seed=0)
+before = len(os.listdir("/proc/self/task"))
+sim.reset()
+sim.step([[0.1, 0.0]] * 64)
+print(json.dumps({{"contended": threads.pool_contended(),
+                  "new_threads": len(os.listdir("/proc/self/task")) - before}}))
+"""
+
+
+@TWO_CORES
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="counts threads in /proc")
+@pytest.mark.parametrize(
+    "torch_threads,changes,pooled",
+    [(2, {}, False), (1, {}, True), (2, {"NUMBA_NUM_THREADS": "2"}, True)],
+)
+def test_beside_torch_threads_steps_run_on_the_calling_thread_unless_the_user_chose(
+    torch_threads, changes, pooled
+):
+    """numba's OpenMP worker thread is created by the first pooled step: with torch at two
+    threads no step may create it, with torch at one (or a user's NUMBA_NUM_THREADS) one does."""
+    env = {k: v for k, v in os.environ.items() if k not in POOL_VARS}
+    env.update(changes)
+    out = subprocess.run(
+        [sys.executable, "-c", _BESIDE_TORCH.format(torch_threads=torch_threads)],
+        env=env, capture_output=True, text=True, check=True, timeout=300,
+    )  # fmt: skip
+    report = json.loads(out.stdout.strip().splitlines()[-1])
+    assert report["contended"] is not pooled
+    assert report["new_threads"] == (1 if pooled else 0)
