@@ -103,7 +103,7 @@ def test_omp_num_threads_sets_the_simulator_threads_unless_numba_num_threads_is_
 def test_a_pool_started_before_deconav_is_left_as_it_started():
     report, spins = _run({}, before="import numba; numba.get_num_threads()")
     assert spins == 300_000  # libgomp's own default: deconav came too late, and changed nothing
-    assert report["applied"] == {"wait_policy": None, "threads": None}
+    assert (report["applied"]["wait_policy"], report["applied"]["threads"]) == (None, None)
 
 
 def test_an_unknown_threading_layer_is_one_error_line():
@@ -123,7 +123,8 @@ def test_an_unknown_threading_layer_is_one_error_line():
 _BESIDE_TORCH = """
 import json, os, torch
 torch.set_num_threads({torch_threads})
-from deconav.sim import BatchSim, threads
+from deconav.sim import BatchSim, set_sim_threads, threads
+{chosen}
 from deconav.envs.scenario import load_scenario
 sim = BatchSim(load_scenario("env1-static").world, 64, seed=0)
 before = len(os.listdir("/proc/self/task"))
@@ -137,18 +138,23 @@ print(json.dumps({{"contended": threads.pool_contended(),
 @TWO_CORES
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="counts threads in /proc")
 @pytest.mark.parametrize(
-    "torch_threads,changes,pooled",
-    [(2, {}, False), (1, {}, True), (2, {"NUMBA_NUM_THREADS": "2"}, True)],
+    "torch_threads,changes,chosen,pooled",
+    [
+        (2, {}, "", False),
+        (1, {}, "", True),
+        (2, {"NUMBA_NUM_THREADS": "2"}, "", True),
+        (2, {}, "set_sim_threads(2)", True),
+    ],
 )
 def test_beside_torch_threads_steps_run_on_the_calling_thread_unless_the_user_chose(
-    torch_threads, changes, pooled
+    torch_threads, changes, chosen, pooled
 ):
     """numba's OpenMP worker thread is created by the first pooled step: with torch at two
     threads no step may create it, with torch at one (or a user's NUMBA_NUM_THREADS) one does."""
     env = {k: v for k, v in os.environ.items() if k not in POOL_VARS}
     env.update(changes)
     out = subprocess.run(
-        [sys.executable, "-c", _BESIDE_TORCH.format(torch_threads=torch_threads)],
+        [sys.executable, "-c", _BESIDE_TORCH.format(torch_threads=torch_threads, chosen=chosen)],
         env=env, capture_output=True, text=True, check=True, timeout=300,
     )  # fmt: skip
     report = json.loads(out.stdout.strip().splitlines()[-1])

@@ -22,7 +22,7 @@ from deconav.errors import DecoNavError
 from deconav.sim import kernels
 from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
 from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
-from deconav.sim.threads import pool_contended
+from deconav.sim.threads import pool_contended, threads_chosen
 from deconav.sim.world import MOTIONS, WorldSpec
 
 LIDAR_METHODS = ("auto", "edges", "march")
@@ -64,6 +64,7 @@ def set_sim_threads(threads: int | None) -> int:
         raise DecoNavError(f"sim_threads {threads}: must be at least 1")
     previous = numba.get_num_threads()
     numba.set_num_threads(min(n, limit))
+    threads_chosen()  # a chosen count holds beside torch's threads too
     return previous
 
 

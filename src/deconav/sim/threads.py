@@ -29,8 +29,8 @@ The threading layer stays numba's choice (``omp`` here; ``tbb`` first where it i
 whose workers measured as well beside a busy process, and ``workqueue`` is not thread-safe).
 
 The user's choice always wins: a set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` leaves the wait
-policy alone, a set ``NUMBA_NUM_THREADS`` or ``OMP_NUM_THREADS`` the thread count (and the pool
-beside torch), ``NUMBA_THREADING_LAYER`` is
+policy alone, a set ``NUMBA_NUM_THREADS`` or ``OMP_NUM_THREADS`` (or a call of
+:func:`deconav.sim.set_sim_threads`) the thread count and the pool beside torch, ``NUMBA_THREADING_LAYER`` is
 numba's own; and a pool started before deconav was imported (``numba.get_num_threads()``, a
 parallel function of one's own) is left exactly as it started. Jobs that run side by side
 should still take one thread each (:func:`deconav.sim.set_sim_threads`, ``sim_threads: 1``).
@@ -112,10 +112,17 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
     return applied
 
 
+def threads_chosen() -> None:
+    """The program chose the simulator's threads (:func:`deconav.sim.set_sim_threads`): from now
+    on :func:`pool_contended` keeps out of it, as for the user's ``NUMBA_NUM_THREADS``."""
+    applied["yield_to_torch"] = False
+
+
 def pool_contended() -> bool:
     """Whether a simulator step should leave numba's pool for the calling thread now: torch runs
-    more than one thread in this process (see the module docstring), and the user set neither
-    ``NUMBA_NUM_THREADS`` nor ``OMP_NUM_THREADS``. Cheap enough to ask every step."""
+    more than one thread in this process (see the module docstring), and neither the user
+    (``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS``) nor the program (:func:`threads_chosen`) chose
+    the threads. Cheap enough to ask every step."""
     if not applied.get("yield_to_torch"):
         return False
     torch = sys.modules.get("torch")
