@@ -480,7 +480,6 @@ def test_flags_on_the_thread_pool_equal_the_calling_thread():
     """Batches of 16 or more run on numba's pool, split into ranges of environments (37 does not
     divide evenly), smaller ones on the calling thread: the same episodes must give the same
     states and flags either way, timeouts and partial resets included."""
-    set_sim_threads(None)  # chosen: the pool even if torch runs two threads in this process
     # Two simulators (open_sim is cached: it would hand back the same one twice).
     pooled, serial = (BatchSim(open_world(max_steps=7), 37, seed=0) for _ in range(2))
     assert pooled._serial == (numba.get_num_threads() == 1)  # the pool, given two cores

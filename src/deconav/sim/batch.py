@@ -22,7 +22,6 @@ from deconav.errors import DecoNavError
 from deconav.sim import kernels
 from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
 from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
-from deconav.sim.threads import pool_contended, threads_chosen
 from deconav.sim.world import MOTIONS, WorldSpec
 
 LIDAR_METHODS = ("auto", "edges", "march")
@@ -64,7 +63,6 @@ def set_sim_threads(threads: int | None) -> int:
         raise DecoNavError(f"sim_threads {threads}: must be at least 1")
     previous = numba.get_num_threads()
     numba.set_num_threads(min(n, limit))
-    threads_chosen()  # a chosen count holds beside torch's threads too
     return previous
 
 
@@ -239,7 +237,7 @@ class BatchSim:
         if len(rows) == 0:
             return
         # A few resets (the usual autoreset) are cheaper on this thread than on the pool.
-        serial = len(rows) < 16 or self._serial or pool_contended()
+        serial = len(rows) < 16 or self._serial
         reset = kernels.reset_kernel_serial if serial else kernels.reset_kernel
         reset(1 if serial else _chunks(len(rows)), rows,
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
@@ -262,10 +260,9 @@ class BatchSim:
         """
         r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
         ox, oy = self.origin
-        serial = self._serial or pool_contended()  # beside torch's threads: this thread
-        step = kernels.step_kernel_serial if serial else kernels.step_kernel
+        step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
         step(
-            1 if serial else _chunks(len(self.pose)), np.ascontiguousarray(cmd, dtype=np.float64),
+            1 if self._serial else _chunks(len(self.pose)), np.ascontiguousarray(cmd, dtype=np.float64),
             self.pose, self.vel, self.goal, self.steps, self.rng, self.path_len, self.min_clear,
             self.clear_field, self.march_field, *self._edge_args, ox, oy, self.res, 1.0 / self.res,
             r.v_max, r.w_max, self.dv_max, self.dw_max, ep.dt, r.collision_radius, ep.goal_tolerance,

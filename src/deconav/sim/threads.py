@@ -17,20 +17,18 @@ anything of deconav starts the pool:
   its OpenMP runtime (which reads it then, once per process) and taken out again afterwards, so
   that torch's own OpenMP runtime and child processes see the environment the user gave;
 - ``OMP_NUM_THREADS`` (numba reads only ``NUMBA_NUM_THREADS``): if only it is set, the
-  simulator uses that many threads (at most numba's pool) on the importing thread;
-- beside torch running more than one thread in the same process (Stable-Baselines3 and other
-  libraries driving the vector env at torch's defaults), a step runs on the calling thread
-  (:func:`pool_contended`): torch's own OpenMP workers spin between its operations (its runtime
-  read the environment when torch was imported, mostly before deconav), and a pooled step waits
-  for a core they hold. SB3 PPO on the native vector env ran at 0.03-0.08x the rate with
-  ``NUMBA_NUM_THREADS=1``, still 0.47x with both runtimes passive, 0.8x with one torch thread.
+  simulator uses that many threads (at most numba's pool) on the importing thread.
+
+When torch was imported first, numba's OpenMP calls bind to the runtime torch loaded (one
+runtime for both, its settings read at torch's import): the wait policy then cannot apply, and
+``NUMBA_NUM_THREADS=1`` also sets torch to one thread (measured: the SB3 check in
+docs/benchmarks.md).
 
 The threading layer stays numba's choice (``omp`` here; ``tbb`` first where it is installed,
 whose workers measured as well beside a busy process, and ``workqueue`` is not thread-safe).
 
 The user's choice always wins: a set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` leaves the wait
-policy alone, a set ``NUMBA_NUM_THREADS`` or ``OMP_NUM_THREADS`` (or a call of
-:func:`deconav.sim.set_sim_threads`) the thread count and the pool beside torch, ``NUMBA_THREADING_LAYER`` is
+policy alone, a set ``NUMBA_NUM_THREADS`` the thread count, ``NUMBA_THREADING_LAYER`` is
 numba's own; and a pool started before deconav was imported (``numba.get_num_threads()``, a
 parallel function of one's own) is left exactly as it started. Jobs that run side by side
 should still take one thread each (:func:`deconav.sim.set_sim_threads`, ``sim_threads: 1``).
@@ -39,7 +37,6 @@ should still take one thread each (:func:`deconav.sim.set_sim_threads`, ``sim_th
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import MutableMapping
 from typing import Any
 
@@ -79,9 +76,8 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
         environ: the process environment to read the user's settings from and to set the wait
             policy in while the pool starts (``os.environ``; another mapping only in tests).
 
-    Returns what was applied: ``{"wait_policy": ..., "threads": ..., "yield_to_torch": ...}``,
-    the first two None where the user's setting (or an already started pool, or a layer without
-    OpenMP) was kept, the last whether :func:`pool_contended` may move steps off the pool.
+    Returns what was applied: ``{"wait_policy": ..., "threads": ...}``, each None where the
+    user's setting (or an already started pool, or a layer without OpenMP) was kept.
     """
     if applied:
         return applied
@@ -103,28 +99,9 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
                 del env["OMP_WAIT_POLICY"]
         if set_wait and numba.threading_layer() == "omp":
             result["wait_policy"] = WAIT_POLICY
-    result["yield_to_torch"] = not any(v in env for v in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS"))
     omp = _omp_num_threads(env)
     if omp is not None and "NUMBA_NUM_THREADS" not in env:
         result["threads"] = min(omp, numba.config.NUMBA_NUM_THREADS)
         numba.set_num_threads(result["threads"])
     applied.update(result)
     return applied
-
-
-def threads_chosen() -> None:
-    """The program chose the simulator's threads (:func:`deconav.sim.set_sim_threads`): from now
-    on :func:`pool_contended` keeps out of it, as for the user's ``NUMBA_NUM_THREADS``."""
-    applied["yield_to_torch"] = False
-
-
-def pool_contended() -> bool:
-    """Whether a simulator step should leave numba's pool for the calling thread now: torch runs
-    more than one thread in this process (see the module docstring), and neither the user
-    (``NUMBA_NUM_THREADS``, ``OMP_NUM_THREADS``) nor the program (:func:`threads_chosen`) chose
-    the threads. Cheap enough to ask every step."""
-    if not applied.get("yield_to_torch"):
-        return False
-    torch = sys.modules.get("torch")
-    threads = getattr(torch, "get_num_threads", None)
-    return threads is not None and threads() > 1
