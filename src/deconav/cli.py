@@ -6,6 +6,8 @@
     deconav eval SCENARIO RUN_DIR [--episodes N]       evaluate on a seeded episode suite
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
     deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
+    deconav sweep SPEC.yaml [--backend ray]            a grid of runs, one summary table
+    deconav tune SCENARIO --algo A SPEC.yaml           Ray Tune + ASHA search, best config
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
@@ -216,10 +218,50 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     profile = "quick" if args.quick else args.profile
     if profile not in PROFILES:
         raise DecoNavError(f"--profile {profile}: unknown; use one of {', '.join(PROFILES)}")
+    with _backend(args) as backend:
+        reproduce(profile, args.out or f"out/reproduce-{profile}", backend=backend)
+    return 0
+
+
+def _backend(args: argparse.Namespace):
+    """The job backend of ``--backend``/``--address``/``--workers``, closed on exit."""
+    import contextlib
+
+    from deconav.evaluation.jobs import make_backend
+
     if args.workers < 1:
         raise DecoNavError(f"--workers {args.workers}: must be at least 1")
-    reproduce(profile, args.out or f"out/reproduce-{profile}", workers=args.workers)
+    backend = make_backend(args.backend, workers=args.workers, address=args.address)
+    return contextlib.closing(backend)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from deconav.evaluation.sweep import load_spec, sweep
+
+    load_spec(args.spec)  # a malformed spec fails before any cluster is contacted
+    with _backend(args) as backend:
+        sweep(args.spec, args.out or f"out/sweep-{_stem(args.spec)}", backend)
     return 0
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from deconav.evaluation.tuning import tune
+
+    tune(args.scenario, args.algo, args.spec, args.out or f"out/tune-{_stem(args.scenario)}-"
+         f"{args.algo}", address=args.address, workers=args.workers)  # fmt: skip
+    return 0
+
+
+def _add_backend_arguments(parser: argparse.ArgumentParser, workers_help: str) -> None:
+    parser.add_argument("--workers", type=int, default=2, help=workers_help)
+    parser.add_argument(
+        "--backend", default="local", help="local (processes here, default) or ray (Ray tasks)"
+    )
+    parser.add_argument(
+        "--address",
+        help="with --backend ray: the cluster, auto or HOST:PORT (default: start Ray here with "
+        "--workers CPUs; docs/cluster.md)",
+    )
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -320,8 +362,23 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true", help="the quick profile (under 15 minutes)")
     rp.add_argument("--profile", default="full", help="full (default), quick or smoke (CI)")
     rp.add_argument("--out", help="output directory (default out/reproduce-PROFILE)")
-    rp.add_argument("--workers", type=int, default=2, help="parallel jobs (default 2)")
+    _add_backend_arguments(rp, "parallel jobs of the local backend (default 2)")
     rp.set_defaults(func=_cmd_reproduce)
+
+    sw = sub.add_parser("sweep", help="a grid of runs over scenarios, variants, seeds, --set")
+    sw.add_argument("spec", help="sweep spec YAML (docs/cluster.md)")
+    sw.add_argument("--out", help="output directory (default out/sweep-SPEC)")
+    _add_backend_arguments(sw, "parallel jobs of the local backend (default 2)")
+    sw.set_defaults(func=_cmd_sweep)
+
+    tu = sub.add_parser("tune", help="hyperparameter search with Ray Tune and ASHA")
+    tu.add_argument("scenario", help="built-in scenario name or scenario YAML path")
+    tu.add_argument("spec", help="search spec YAML: budget and search space (docs/cluster.md)")
+    tu.add_argument("--algo", default="ppo-s", help="variant to tune (default ppo-s)")
+    tu.add_argument("--out", help="output directory (default out/tune-SCENARIO-ALGO)")
+    tu.add_argument("--workers", type=int, default=2, help="CPUs of a Ray started here")
+    tu.add_argument("--address", help="Ray cluster: auto or HOST:PORT (default: start one here)")
+    tu.set_defaults(func=_cmd_tune)
 
     b = sub.add_parser("bench", help="measure speed")
     b.add_argument(

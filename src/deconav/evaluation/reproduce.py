@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from fnmatch import fnmatch
 from pathlib import Path
 
-from deconav.evaluation.jobs import Job, as_shell, run_jobs
+from deconav.evaluation.jobs import Backend, Job, as_shell, run_jobs
 
 PAPER_TABLE_I = {"PPO-S": 94.0, "DDPG": 80.0, "A*": 66.0, "RRT": 42.0}
 """The paper's Table I: success (%) over 50 trials on static environment 2."""
@@ -209,19 +209,23 @@ def _methods(profile: Profile, layout: Layout):
             yield scenario, method, str(path)
 
 
-def reproduce(profile_name: str, out: str | Path, workers: int = 2, echo=print) -> Path:
-    """Run (or reuse) every job of the profile and write ``out/report.md``."""
+def reproduce(
+    profile_name: str, out: str | Path, workers: int = 2, echo=print, backend: Backend | None = None
+) -> Path:
+    """Run (or reuse) every job of the profile and write ``out/report.md``, on ``backend``
+    (default: ``workers`` local processes; ``jobs.make_backend`` gives the others)."""
     from deconav.evaluation.paper_report import write_paper_report
 
     profile = PROFILES[profile_name]
     layout = Layout(Path(out))
     layout.root.mkdir(parents=True, exist_ok=True)
     jobs = build_jobs(profile, layout)
+    workers = backend.slots if backend is not None else workers
     (layout.root / "jobs.sh").write_text(as_shell(jobs))
     echo(f"{len(jobs)} jobs ({profile.name} profile), {workers} at a time; list in "
          f"{layout.root / 'jobs.sh'}")  # fmt: skip
     t0 = time.perf_counter()
-    run_jobs(jobs, workers=workers, echo=echo)
+    run_jobs(jobs, workers=workers, echo=echo, backend=backend)
     wall = time.perf_counter() - t0
     timing = layout.root / "wall_clock.json"
     previous = json.loads(timing.read_text()) if timing.is_file() else {"sessions": []}
