@@ -126,8 +126,10 @@ def test_ray_backend_gives_the_local_backends_outputs_bitwise(cluster, tmp_path,
         trees[name] = _results(tmp_path / name / "r")
     assert len(trees["local"]) == 3  # two evaluations and the model
     assert trees["ray"] == trees["local"]
-    marks = [json.loads(p.read_text()) for p in (tmp_path / "ray").rglob(DONE_MARK)]
-    assert {m["attempts"] for m in marks} == {1} and all("127.0.0.1" in m["node"] for m in marks)
+    marks = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "ray").rglob(DONE_MARK)}
+    assert {m["attempts"] for m in marks.values()} == {1}
+    # The two evaluations wait for the training, then run at once: one on each 1-CPU node.
+    assert marks["ppo-s-s0-4"]["node"] != marks["astar-4"]["node"]
     # Run again: everything is reused, nothing is submitted.
     monkeypatch.chdir(tmp_path / "ray")
     backend = RayBackend(cluster)
@@ -265,6 +267,7 @@ def test_malformed_tune_spec_is_one_error_line(tmp_path, capsys):
         assert expected in _one_error_line(capsys)
 
 
+@pytest.mark.slow
 def test_jobs_start_after_the_runs_they_read(tmp_path):
     """An evaluation costs more than its training, so it would start first (longest first);
     it must wait for the run it reads. Without the wait it fails: no model yet."""
