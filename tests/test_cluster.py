@@ -349,3 +349,45 @@ def test_tune_on_the_cluster_writes_a_config_train_takes(cluster, tmp_path, caps
     best = train_config("ppo-s", out / "best.yaml")
     chosen = {t["trial"]: t["config"]["ent_coef"] for t in trials["trials"]}
     assert best.ent_coef == chosen[trials["best"]["trial"]] and best.num_envs == 8
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, monkeypatch):
+    from deconav.evaluation.ray_jobs import RayBackend
+
+    monkeypatch.chdir(tmp_path)
+    run, steps = "runs/ppo-s", 40 * 512
+    job = train_job("train/ctrl-c", "env1-static", "ppo-s", steps, 0, run,
+                    ("num_envs=8", "n_steps=64", "tensorboard=false", "eval_every=100000"))  # fmt: skip
+    metrics = tmp_path / run / "metrics.csv"
+
+    def ctrl_c_once_under_way():
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            if metrics.is_file() and len(metrics.read_text().splitlines()) >= 3:
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.2)
+
+    backend = RayBackend(cluster)
+    threading.Thread(target=ctrl_c_once_under_way, daemon=True).start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_jobs([job], echo=lambda _: None, backend=backend)
+    finally:
+        backend.close()
+    assert (tmp_path / run / "checkpoint.pt").is_file() and not job.done
+    stopped_at = len(metrics.read_text().splitlines()) - 1
+    assert stopped_at < 40  # stopped, not run to the end
+    backend = RayBackend(cluster)
+    try:
+        run_jobs([job], echo=lambda _: None, backend=backend)
+    finally:
+        backend.close()
+    attempts = [json.loads(x) for x in (tmp_path / run / "job.attempts").read_text().splitlines()]
+    assert [("--resume" in a["argv"]) for a in attempts] == [False, True]
+    cols = metrics.read_text().splitlines()[0].split(",")
+    stepped = [
+        int(r.split(",")[cols.index("global_step")]) for r in metrics.read_text().splitlines()[1:]
+    ]
+    assert stepped == sorted(set(stepped)) and stepped[-1] == steps

@@ -247,6 +247,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_tune(args: argparse.Namespace) -> int:
     from deconav.evaluation.tuning import tune
 
+    if args.workers < 1:
+        raise DecoNavError(f"--workers {args.workers}: must be at least 1")
     tune(args.scenario, args.algo, args.spec, args.out or f"out/tune-{_stem(args.scenario)}-"
          f"{args.algo}", address=args.address, workers=args.workers)  # fmt: skip
     return 0

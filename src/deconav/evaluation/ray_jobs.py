@@ -99,6 +99,8 @@ def die_with_parent(sig: int = signal.SIGTERM):
 
     def preexec():
         os.setsid()
+        # A Ray worker blocks SIGINT; the mask is inherited, and training must see Ctrl-C.
+        signal.pthread_sigmask(signal.SIG_SETMASK, [])
         if sys.platform.startswith("linux"):
             ctypes.CDLL(None).prctl(1, int(sig))  # PR_SET_PDEATHSIG
 
@@ -133,7 +135,9 @@ def run_on_node(job: Job, cwd: str) -> dict:
             pass_fds=(lock.fileno(),), preexec_fn=die_with_parent(),
         )  # fmt: skip
         try:
-            rc = proc.wait()
+            # Poll, not wait(): ray.cancel raises KeyboardInterrupt only between bytecodes.
+            while (rc := proc.poll()) is None:
+                time.sleep(0.2)
         except KeyboardInterrupt:  # ray.cancel: let training checkpoint, then stop
             proc.send_signal(signal.SIGINT)
             proc.wait()
@@ -251,8 +255,8 @@ class RayBackend:
         finished(job, result["wall"], node=result["node"], attempts=result["attempts"])
 
     def _stop(self, refs) -> None:
-        """Cancel the running tasks (each passes Ctrl-C to its job: training checkpoints) and
-        wait for them to end."""
+        """Cancel the submitted tasks (a running one passes Ctrl-C on to its job: training
+        checkpoints) and wait for them to end."""
         for ref in refs:
             self.ray.cancel(ref)
         if refs:
