@@ -356,7 +356,7 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
     from deconav.evaluation.ray_jobs import RayBackend
 
     monkeypatch.chdir(tmp_path)
-    run, steps = "runs/ppo-s", 40 * 512
+    run, steps = "runs/ppo-s", 24 * 512
     job = train_job("train/ctrl-c", "env1-static", "ppo-s", steps, 0, run,
                     ("num_envs=8", "n_steps=64", "tensorboard=false", "eval_every=100000"))  # fmt: skip
     metrics = tmp_path / run / "metrics.csv"
@@ -378,7 +378,7 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
         backend.close()
     assert (tmp_path / run / "checkpoint.pt").is_file() and not job.done
     stopped_at = len(metrics.read_text().splitlines()) - 1
-    assert stopped_at < 40  # stopped, not run to the end
+    assert stopped_at < 24  # stopped, not run to the end
     backend = RayBackend(cluster)
     try:
         run_jobs([job], echo=lambda _: None, backend=backend)

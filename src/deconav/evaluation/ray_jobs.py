@@ -17,6 +17,8 @@ Failures: a task whose worker process dies (killed, out of memory, node lost) is
 (``max_retries``) on any node; its training subprocess gets SIGTERM when the worker dies, saves
 a checkpoint and exits, and the retry waits for it (a lock in the run directory) and resumes
 from that checkpoint. A job that exits non-zero is not retried: it is an error, as locally.
+Ctrl-C (or SIGTERM) on the driver cancels the tasks; a running one passes Ctrl-C on to its job,
+whose training checkpoints, so the next run resumes.
 """
 
 from __future__ import annotations
