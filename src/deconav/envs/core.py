@@ -22,6 +22,7 @@ from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
+from deconav.sim.kernels import _wrap as wrap_angle  # the simulator's own wrap to [-pi, pi)
 
 __all__ = ["COLLISION", "RUNNING", "SUCCESS", "TIMEOUT", "EnvConfig", "NavCore", "env_config"]
 
@@ -326,6 +327,46 @@ class NavCore:
             s.disc_pos, s.disc_vel, s.disc_radius, seen, out,
         )  # fmt: skip
         return out
+
+    def sense_frame(
+        self,
+        ranges: np.ndarray,
+        pose: np.ndarray,
+        vel: np.ndarray,
+        goal: np.ndarray,
+        prev_cmd: np.ndarray,
+        discs: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The current frame ``(frame_dim,)`` of a robot known from its sensors, not simulated:
+        what :mod:`deconav.deploy` drives a real robot with, through the same code as the
+        simulator's observations. The values are written into environment 0, so a core used
+        this way (one environment) is an observation builder and is not to be stepped.
+
+        Args:
+            ranges: ``(beams,)`` lidar ranges (m), already in ``[range_min, range_max]``, beam 0
+                ahead, counter-clockwise.
+            pose: ``(x, y, theta)`` on the map (the frame of the goal and of ``discs``).
+            vel: ``(v, w)`` as measured (odometry).
+            goal: ``(x, y)``; a new goal recomputes the geodesic map of ``path_hint``.
+            prev_cmd: ``(v, w)`` last commanded.
+            discs: ``(k, 5)`` moving obstacles ``(x, y, vx, vy, radius)`` as a tracker reports
+                them (for ``obstacle_tracks`` and ``action_lookahead``); None: none.
+        """
+        s = self.sim
+        s.ranges[0] = ranges
+        s.pose[0], s.vel[0] = pose, vel
+        if self.geodesic is not None and not np.array_equal(s.goal[0], goal):
+            self.geodesic_maps[0] = self.geodesic.compute(*goal)
+        s.goal[0] = goal
+        dx, dy = s.goal[0] - s.pose[0, :2]
+        s.goal_dist[0] = math.hypot(dx, dy)
+        s.heading_err[0] = wrap_angle(math.atan2(dy, dx) - s.pose[0, 2])
+        s.clearance[0] = float(np.min(ranges))  # the reward's potentials only, not the frame
+        self.prev_cmd[0] = prev_cmd
+        d = np.zeros((0, 5)) if discs is None else np.asarray(discs, dtype=np.float64)
+        s.disc_pos, s.disc_vel = d[None, :, 0:2].copy(), d[None, :, 2:4].copy()
+        s.disc_radius, s.disc_active = d[:, 4].copy(), np.ones((1, len(d)), dtype=bool)
+        return self._observe(self._every[:1])[0][0]
 
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
         """``(Phi_r, Phi_g, Phi_d)`` of the current state of ``rows``, ``(len(rows), 3)``."""
