@@ -86,9 +86,7 @@ def turtlebot(args) -> list[dict]:
 
 def tracker(args) -> list[dict]:
     """Models that read moving obstacles, from the lidar tracker instead of the true states."""
-    args.model = args.model or [
-        str(p) for p in sorted(MODELS.glob("*-dynamic/ppo-sca-*"))
-    ]
+    args.model = args.model or [str(p) for p in sorted(MODELS.glob("*-dynamic/ppo-sca-*"))]
     return _success_vs_eval(args, ("dynamic",), obstacles="tracker")
 
 
@@ -100,9 +98,11 @@ def latency(args) -> list[dict]:
     from deconav.envs.core import NavCore
 
     rows = []
-    for model in _models(args, ("static", "dynamic")) if args.model else [
-        MODELS / "env1-static/ppo-sca", MODELS / "env2-dynamic/ppo-sca-lookahead"
-    ]:
+    for model in (
+        _models(args, ("static", "dynamic"))
+        if args.model
+        else [MODELS / "env1-static/ppo-sca", MODELS / "env2-dynamic/ppo-sca-lookahead"]
+    ):
         with tempfile.TemporaryDirectory() as tmp:
             onnx = Path(tmp) / "policy.onnx"
             export_onnx(str(model), onnx)

@@ -3,6 +3,16 @@
 # torch is installed first from the pinned CPU build (no GPU is needed anywhere).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# ROS 1 from Debian for `deconav ros-node` / `ros-sim` and their tests; the venv reaches these
+# system packages through deconav.deploy.ros.import_rospy (docs/deploy.md). Skipped where they
+# are installed already or apt-get is missing (not Debian).
+ROS_PKGS="ros-core python3-rospy python3-sensor-msgs python3-nav-msgs python3-geometry-msgs python3-tf2-msgs python3-rosgraph-msgs"
+# shellcheck disable=SC2086
+if command -v apt-get >/dev/null && ! dpkg -s $ROS_PKGS >/dev/null 2>&1; then
+    SUDO=$([ "$(id -u)" = 0 ] || echo sudo)
+    $SUDO apt-get update -q
+    $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -q $ROS_PKGS
+fi
 PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 . .venv/bin/activate

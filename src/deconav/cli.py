@@ -7,6 +7,9 @@
     deconav render SCENARIO CONTROLLER --out x.gif     draw one episode (GIF or PNG)
     deconav reproduce [--quick] [--out DIR]            the paper's experiments and report
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
+    deconav export MODEL --out policy.onnx             the policy as an ONNX graph
+    deconav ros-node MODEL                             drive a ROS 1 robot (/scan, /odom -> /cmd_vel)
+    deconav ros-sim SCENARIO                           the simulator as a ROS 1 robot
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
 file and field and exits with status 2.
@@ -236,6 +239,53 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     raise DecoNavError(f"{args.what}: unknown benchmark; use 'sim' or 'train'")
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from deconav.deploy.export import export_onnx
+
+    meta = export_onnx(args.model, args.out, scenario=args.scenario)
+    print(f"{args.out}: {meta['obs_dim']} observation values -> {meta['action_type']} action")
+    return 0
+
+
+def _cmd_ros_node(args: argparse.Namespace) -> int:
+    from deconav.deploy.ros import run_node
+
+    return run_node(args.model, args.scenario, backend=args.backend)
+
+
+def _cmd_ros_sim(args: argparse.Namespace) -> int:
+    from deconav.deploy.ros import run_sim
+
+    return run_sim(
+        args.scenario, episodes=args.episodes, seed=args.seed, out=args.out, beams=args.beams,
+        cmd_timeout=args.cmd_timeout,
+    )  # fmt: skip
+
+
+def _add_deploy_commands(sub) -> None:
+    x = sub.add_parser("export", help="write a trained policy as an ONNX graph")
+    x.add_argument("model", help="run directory or model file")
+    x.add_argument("--out", required=True, help="output file, .onnx")
+    x.add_argument("--scenario", help="scenario of the observation's scales (default: the model's)")
+    x.set_defaults(func=_cmd_export)
+    n = sub.add_parser("ros-node", help="drive a ROS 1 robot with a trained policy")
+    n.add_argument("model", help="run directory, model file or exported .onnx")
+    n.add_argument("--scenario", help="the map and scales (default: the model's scenario)")
+    n.add_argument("--backend", default="auto", help="auto, torch or onnx")
+    n.set_defaults(func=_cmd_ros_node)
+    s = sub.add_parser("ros-sim", help="the simulator as a ROS 1 robot (/scan, /odom, /tf, /clock)")
+    s.add_argument("scenario", help="built-in scenario name or scenario YAML path")
+    s.add_argument("--episodes", type=int, default=20, help="episodes, then exit (default 20)")
+    s.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
+    s.add_argument("--out", help="write the episodes' outcomes to this JSON file")
+    s.add_argument("--beams", type=int, help="scan rays over the circle (default: the scenario's)")
+    s.add_argument(
+        "--cmd-timeout", type=float, default=2.0,
+        help="wall seconds to wait for the command answering a scan (then zero; default 2)",
+    )  # fmt: skip
+    s.set_defaults(func=_cmd_ros_sim)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="deconav",
@@ -331,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="shorter runs, one repeat")
     b.add_argument("--no-peer", action="store_true", help="skip the peer (IR-SIM / SB3)")
     b.set_defaults(func=_cmd_bench)
+    _add_deploy_commands(sub)
     return p
 
 

@@ -81,7 +81,9 @@ class OnnxPolicy:
         try:
             self.meta = json.loads(meta[META_OBSERVATION])
         except (KeyError, json.JSONDecodeError) as exc:
-            raise DecoNavError(f"{self.path}: metadata {META_OBSERVATION}: unreadable ({exc})")
+            raise DecoNavError(
+                f"{self.path}: metadata {META_OBSERVATION}: unreadable ({exc})"
+            ) from None
         self.scenario = self.meta["scenario"]
         self.obs_dim = int(self.meta["obs_dim"])
         self.discrete = self.meta["action_type"] == "discrete"

@@ -118,6 +118,15 @@ class Navigator:
         if self.tracker is not None:
             self.tracker.reset()
 
+    def warm_up(self) -> None:
+        """Run one command on a made-up scan and forget it, so that the first real command
+        does not pay for loading compiled kernels and the policy's first call."""
+        b = self.resampler.beams
+        free = LaserScan(np.full(b, np.inf), 0.0, 2 * math.pi / b, 0.0, self.resampler.range_max)
+        x, y = self.core.map_centre
+        self.command(free, Odometry(x, y, 0.0), (x + 1.0, y))
+        self.reset()
+
     @property
     def goal_reached(self) -> bool:
         """Whether the last command found the robot within the goal tolerance."""

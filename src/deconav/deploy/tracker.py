@@ -99,7 +99,9 @@ class LidarTracker:
         """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
         x, y, th = pose
         c, s = math.cos(th), math.sin(th)
-        world = np.c_[x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]]
+        world = np.c_[
+            x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]
+        ]
         world = world[self.off_map(world)]
         if not len(world):
             return np.zeros((0, 2))
