@@ -72,8 +72,9 @@ class TurtleBotScan:
         discs = np.c_[s.disc_pos[i, on], s.disc_radius[on]]
         x, y, th = s.pose[i]
         r = s.scan([x], [y], [th], discs, np.arange(self.rays) * inc)[0]
+        miss = r >= self.range_max  # the simulator reports no return as its range_max
         r = r * (1.0 + self.noise * self.rng.standard_normal(self.rays))
-        r[(r >= self.range_max) | (self.rng.random(self.rays) < self.dropout)] = math.inf
+        r[miss | (r > self.range_max) | (self.rng.random(self.rays) < self.dropout)] = math.inf
         r[np.isfinite(r)] = np.maximum(r[np.isfinite(r)], self.range_min)
         return LaserScan(r, 0.0, inc, self.range_min, self.range_max, stamp)
 

@@ -4,7 +4,8 @@
     returns --> not explained by the map --> clusters --> disc centres --> associated to tracks
             --> constant-velocity Kalman filter per track --> (x, y, vx, vy, radius)
 
-* A return is the map's if the static map's clearance at it is below ``static_tolerance``.
+* A return is the map's if the static map's clearance at it is below ``static_tolerance`` plus
+  four standard deviations of the scanner's range noise (``range_noise`` times the range).
 * Returns closer than ``cluster_gap`` to each other form one cluster (single linkage).
 * A cluster's centre: each return pushed ``radius`` further along its ray (a return lies on the
   near side of a disc), averaged.
@@ -40,12 +41,15 @@ class LidarTracker:
             the largest of its moving obstacles (0.15 m if it has none).
         dt: the default time between updates (s), when scans carry no stamp.
         radius: the radius reported for every track (m); None: from ``world``.
-        static_tolerance: returns within this distance of the map are the map's (m).
+        static_tolerance: returns within this distance of the map are the map's (m), plus
+            four standard deviations of the range noise.
+        range_noise: the scanner's range noise, relative (0.01 = 1 % of the range).
         cluster_gap: returns closer than this belong to one obstacle (m).
         gate: farthest a cluster may be from a track's prediction to update it (m).
         max_misses: updates a track survives unseen.
         meas_std: standard deviation of a cluster centre (m).
         accel_std: standard deviation of the obstacles' acceleration (m/s^2).
+        confirm: times a track must be seen before it is reported.
     """
 
     def __init__(
@@ -54,11 +58,13 @@ class LidarTracker:
         dt: float = 0.2,
         radius: float | None = None,
         static_tolerance: float = 0.08,
+        range_noise: float = 0.01,
         cluster_gap: float = 0.25,
         gate: float = 0.4,
         max_misses: int = 3,
         meas_std: float = 0.04,
         accel_std: float = 1.0,
+        confirm: int = 2,
     ):
         sim = BatchSim(world, 1, seed=0)
         self._clear = sim.clear_field
@@ -70,6 +76,8 @@ class LidarTracker:
         )
         self.dt = dt
         self.static_tolerance = static_tolerance
+        self.range_noise = range_noise
+        self.confirm = confirm
         self.cluster_gap = cluster_gap
         self.gate = gate
         self.max_misses = max_misses
@@ -85,15 +93,16 @@ class LidarTracker:
         self.hits = np.zeros(0, dtype=np.int64)
         self._stamp: float | None = None
 
-    def off_map(self, points: np.ndarray) -> np.ndarray:
-        """The mask of world ``points`` ``(k, 2)`` that the static map does not explain."""
+    def off_map(self, points: np.ndarray, ranges: np.ndarray | float = 0.0) -> np.ndarray:
+        """The mask of world ``points`` ``(k, 2)``, measured at ``ranges``, that the static map
+        does not explain."""
         if not len(points):
             return np.zeros(0, dtype=bool)
         clear = clearance_many(
             self._clear, self._origin[0], self._origin[1], self._inv_res,
             np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
         )  # fmt: skip
-        return clear > self.static_tolerance
+        return clear > self.static_tolerance + 4.0 * self.range_noise * np.asarray(ranges)
 
     def detect(self, points: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
@@ -102,7 +111,7 @@ class LidarTracker:
         world = np.c_[
             x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]
         ]
-        world = world[self.off_map(world)]
+        world = world[self.off_map(world, np.hypot(points[:, 0], points[:, 1]))]
         if not len(world):
             return np.zeros((0, 2))
         ray = world - (x, y)
@@ -146,9 +155,15 @@ class LidarTracker:
         self.misses, self.hits = self.misses[keep], self.hits[keep]
         return self.tracks()
 
+    @property
+    def confirmed(self) -> np.ndarray:
+        """Which of the internal tracks are reported (seen ``confirm`` times)."""
+        return self.hits >= self.confirm
+
     def tracks(self) -> np.ndarray:
-        """The tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``."""
-        return np.c_[self.x, np.full(len(self.x), self.radius)]
+        """The confirmed tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``."""
+        x = self.x[self.confirmed]
+        return np.c_[x, np.full(len(x), self.radius)]
 
     def _predict(self, dt: float) -> None:
         if not len(self.x):

@@ -1,0 +1,109 @@
+"""The lidar tracker against the simulator's true disc positions and velocities."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from deconav.deploy.navigator import Navigator
+from deconav.deploy.simfeed import TurtleBotScan, sim_obstacles, sim_odometry, sim_scan
+from deconav.deploy.tracker import LidarTracker
+from deconav.envs.core import NavCore
+from deconav.envs.scenario import load_scenario
+
+MODEL = "models/env1-dynamic/ppo-sca-lookahead"
+
+
+def test_tracks_follow_the_true_discs():
+    # The lookahead model drives env1-dynamic (true disc states fed); the tracker runs beside it
+    # on the same 72-ray scans. Every track near a disc that the scan hits is compared with it.
+    nav = Navigator(MODEL)
+    core = NavCore("env1-dynamic", 1, seed=0, **nav.policy.env_options())
+    pos_err, vel_err, false_tracks, tracks_seen, seen, found = [], [], 0, 0, 0, 0
+    for episode in range(3):
+        core.sim.seed_env(0, 100 + episode)
+        core.reset()
+        nav.reset()
+        tracker = LidarTracker(core.world, 0.2)
+        for t in range(120):
+            scan = sim_scan(core, 0, 0.2 * t)
+            points = nav.resampler.points(scan)
+            tracks = tracker.update(points, core.sim.pose[0], 0.2 * t)
+            truth = sim_obstacles(core, 0)
+            nav.command(scan, sim_odometry(core, 0), core.sim.goal[0], obstacles=truth)
+            x, y, th = core.sim.pose[0]
+            c, s = math.cos(th), math.sin(th)
+            world = np.c_[x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]]  # fmt: skip
+            for j, (dx, dy, vx, vy, r) in enumerate(truth):
+                if not np.any(np.hypot(world[:, 0] - dx, world[:, 1] - dy) < r + 0.02):
+                    continue  # no return from this disc in this scan
+                seen += 1
+                d = np.hypot(tracks[:, 0] - dx, tracks[:, 1] - dy)
+                if len(d) and d.min() < 0.3:
+                    found += 1
+                    k = int(d.argmin())
+                    pos_err.append(d[k])
+                    if tracker.hits[tracker.confirmed][k] >= 4:
+                        vel_err.append(math.hypot(tracks[k, 2] - vx, tracks[k, 3] - vy))
+            if len(truth) and len(tracks):
+                near = np.hypot(*(tracks[:, None, :2] - truth[None, :, :2]).transpose(2, 0, 1))
+                false_tracks += int(np.sum(near.min(axis=1) > 0.3))
+            tracks_seen += len(tracks)
+            if core.step(np.array([nav.action or 0]))["terminated"][0]:
+                break
+    assert seen > 200
+    # Measured 2026-12-18: 0.94 of the hit discs tracked (a new one is reported when seen twice); position error median 0.036 m, 90th
+    # percentile 0.15 m; velocity error after 4 hits median 0.08, 90th percentile 0.22 m/s
+    # (bounces and the one-sided view of a disc); 1 % of tracks 0.3 m from any disc.
+    assert found / seen >= 0.9
+    assert np.median(pos_err) < 0.06 and np.percentile(pos_err, 90) < 0.2
+    assert np.median(vel_err) < 0.12 and np.percentile(vel_err, 90) < 0.3
+    assert false_tracks <= 0.05 * tracks_seen
+
+
+def test_no_tracks_from_walls_with_a_noisy_scanner():
+    # env1-static has walls and blocks only: a 360-ray scan with 1 % noise and 1 % dropouts,
+    # from poses all over the room, never makes a track.
+    core = NavCore("env1-static", 16, seed=3)
+    core.reset()
+    tb = TurtleBotScan(seed=1)
+    tracker = [LidarTracker(core.world, 0.2) for _ in range(16)]
+    nav = Navigator("models/env1-static/ppo-s")
+    rng = np.random.default_rng(0)
+    for t in range(40):
+        for i in range(16):
+            points = nav.resampler.points(tb(core, i))
+            assert len(tracker[i].update(points, core.sim.pose[i], 0.2 * t)) == 0
+        core.step(rng.integers(0, 15, 16))
+        core.reset(core.sim.collided | core.sim.reached)
+
+
+def test_a_disc_that_leaves_is_dropped():
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2, max_misses=3)
+    pose = np.array([-1.5, 0.0, 0.0])
+
+    def returns(cx: float) -> np.ndarray:
+        """Base-frame returns of the near side of a 0.15 m disc at (cx, 0) world."""
+        a = np.linspace(-0.6, 0.6, 5)
+        return np.c_[cx - pose[0] - 0.15 * np.cos(a), 0.15 * np.sin(a)]
+
+    for t in range(8):  # a disc moving away at 0.25 m/s along the room's axis
+        tracks = tracker.update(returns(-0.5 + 0.05 * t), pose, 0.2 * t)
+        assert len(tracks) == (t >= 1)  # reported once seen twice
+    assert abs(tracks[0, 0] - (-0.5 + 0.05 * 7)) < 0.03 and abs(tracks[0, 2] - 0.25) < 0.05
+    for t in range(8, 8 + 3):  # out of sight: coasted on its velocity for max_misses scans
+        tracks = tracker.update(np.zeros((0, 2)), pose, 0.2 * t)
+        assert len(tracks) == 1
+    assert len(tracker.update(np.zeros((0, 2)), pose, 0.2 * 11)) == 0
+    # A track predicted beyond the lidar's range is dropped at once.
+    tracker.reset()
+    far = LidarTracker(world, 0.2, max_misses=100)
+    for t in range(6):
+        far.update(returns(-0.5 + 0.2 * t), pose, 0.2 * t)  # 1 m/s away
+    steps = 0
+    while len(far.update(np.zeros((0, 2)), pose, 0.2 * (6 + steps))):
+        steps += 1
+    # From about 0.5 m, 1 m/s: beyond 3.5 m + 0.15 m of range after about 2.2 s.
+    assert 8 <= steps <= 14
