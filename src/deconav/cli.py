@@ -387,6 +387,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
+    # ROS remappings and private parameters (name:=value) are rospy's, read from sys.argv.
+    argv = [a for a in (sys.argv[1:] if argv is None else argv) if ":=" not in a]
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
