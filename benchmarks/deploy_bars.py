@@ -106,23 +106,29 @@ def latency(args) -> list[dict]:
         with tempfile.TemporaryDirectory() as tmp:
             onnx = Path(tmp) / "policy.onnx"
             export_onnx(str(model), onnx)
-            navs = {"torch": Navigator(str(model)), "onnx": Navigator(str(onnx))}
-            opts = navs["torch"].policy.env_options()
-            core = NavCore(navs["torch"].policy.scenario, 64, seed=0, **opts)
+            envs = 8  # one navigator per robot: its goal (and geodesic map) stays put
+            navs = {
+                "torch": [Navigator(str(model)) for _ in range(envs)],
+                "onnx": [Navigator(str(onnx)) for _ in range(envs)],
+            }
+            opts = navs["torch"][0].policy.env_options()
+            core = NavCore(navs["torch"][0].policy.scenario, envs, seed=0, **opts)
             core.reset()
             msgs = []
-            for _ in range(args.commands // 64 + 1):
-                for i in range(64):
-                    msgs.append((sim_scan(core, i), sim_odometry(core, i), core.sim.goal[i].copy(),
-                                 sim_obstacles(core, i)))  # fmt: skip
-                core.step(np.zeros(64, dtype=np.int64) + 7)
+            for _ in range(args.commands // envs):
+                for i in range(envs):
+                    msgs.append((i, sim_scan(core, i), sim_odometry(core, i),
+                                 core.sim.goal[i].copy(), sim_obstacles(core, i)))  # fmt: skip
+                core.step(np.full(envs, 7))  # ahead at half speed
+            for nav in navs["torch"] + navs["onnx"]:
+                nav.warm_up()
             times = {k: [] for k in navs}
             for _ in range(args.rounds):
-                for name, nav in navs.items():
+                for name, robots in navs.items():
                     t = []
-                    for scan, odom, goal, obs in msgs[: args.commands]:
+                    for i, scan, odom, goal, obs in msgs:
                         t0 = time.perf_counter()
-                        nav.command(scan, odom, goal, obstacles=obs)
+                        robots[i].command(scan, odom, goal, obstacles=obs)
                         t.append(time.perf_counter() - t0)
                     times[name].append(statistics.median(t) * 1e3)
             row = {"model": str(model.relative_to(MODELS.parent))}

@@ -123,8 +123,9 @@ class Navigator:
         does not pay for loading compiled kernels and the policy's first call."""
         b = self.resampler.beams
         free = LaserScan(np.full(b, np.inf), 0.0, 2 * math.pi / b, 0.0, self.resampler.range_max)
-        x, y = self.core.map_centre
-        self.command(free, Odometry(x, y, 0.0), (x + 1.0, y))
+        sim = self.core.sim  # a free start and goal of the map (a goal in a wall has no path)
+        (x, y), goal = sim.start_cands[0], sim.goal_cands[len(sim.goal_cands) // 2]
+        self.command(free, Odometry(float(x), float(y), 0.0), goal)
         self.reset()
 
     @property
