@@ -11,6 +11,7 @@ import pytest
 from deconav.deploy.navigator import DRIVING, GOAL_REACHED, INVALID, STALE, Navigator, Odometry
 from deconav.deploy.scan import InvalidScan, LaserScan, ScanGeometryError, ScanResampler
 from deconav.deploy.simfeed import drive_episodes
+from deconav.errors import DecoNavError
 from deconav.evaluation.evaluate import evaluate
 
 STATIC = "models/env1-static/ppo-s"
@@ -128,3 +129,11 @@ def test_navigator_takes_the_actions_of_eval(model):
     ev = evaluate(scenario, model, episodes=6)
     np.testing.assert_array_equal(driven.outcome, ev.episodes.outcome)
     np.testing.assert_array_equal(driven.steps, ev.episodes.steps)
+
+
+def test_goal_inside_an_obstacle_is_refused_for_a_path_hint_model():
+    nav = Navigator("models/env2-static/ppo-s")  # reads the geodesic path hint of its map
+    free = _scan(np.full(24, np.inf))
+    start = nav.core.sim.start_cands[0]
+    with pytest.raises(DecoNavError, match=r"goal \[0.0, 0.0\]: not in the free space"):
+        nav.command(free, Odometry(float(start[0]), float(start[1]), 0.0), (0.0, 0.0))

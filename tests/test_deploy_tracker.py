@@ -35,7 +35,7 @@ def test_tracks_follow_the_true_discs():
             x, y, th = core.sim.pose[0]
             c, s = math.cos(th), math.sin(th)
             world = np.c_[x + c * points[:, 0] - s * points[:, 1], y + s * points[:, 0] + c * points[:, 1]]  # fmt: skip
-            for j, (dx, dy, vx, vy, r) in enumerate(truth):
+            for dx, dy, vx, vy, r in truth:
                 if not np.any(np.hypot(world[:, 0] - dx, world[:, 1] - dy) < r + 0.02):
                     continue  # no return from this disc in this scan
                 seen += 1

@@ -178,7 +178,13 @@ class Navigator:
         tracks = self._obstacles(scan, pose, obstacles, now)
         if math.hypot(*(goal - pose[:2])) < self.goal_tolerance:
             return self._stop(GOAL_REACHED, "within the goal tolerance")
-        frame = self.core.sense_frame(ranges, pose, vel, goal, self.prev_cmd, tracks)
+        try:
+            frame = self.core.sense_frame(ranges, pose, vel, goal, self.prev_cmd, tracks)
+        except ValueError as exc:  # the path hint's geodesic map of a goal inside an obstacle
+            raise DecoNavError(
+                f"goal {goal.tolist()}: not in the free space of the map of "
+                f"{self.core.scenario.name} ({exc})"
+            ) from None
         k = self.core.config.frame_stack
         if self._stack is None:
             self._stack = np.tile(frame, (k, 1))

@@ -355,8 +355,10 @@ class NavCore:
         s = self.sim
         s.ranges[0] = ranges
         s.pose[0], s.vel[0] = pose, vel
-        if self.geodesic is not None and not np.array_equal(s.goal[0], goal):
+        sensed = getattr(self, "_sensed_goal", None)  # the goal of geodesic_maps[0]
+        if self.geodesic is not None and (sensed is None or not np.array_equal(sensed, goal)):
             self.geodesic_maps[0] = self.geodesic.compute(*goal)
+            self._sensed_goal = np.array(goal, dtype=np.float64)
         s.goal[0] = goal
         dx, dy = s.goal[0] - s.pose[0, :2]
         s.goal_dist[0] = math.hypot(dx, dy)
