@@ -65,13 +65,26 @@ class TurtleBotScan:
     def __post_init__(self) -> None:
         self.rng = np.random.default_rng(self.seed)
 
+    def prepare(self, core: NavCore) -> None:
+        """Cast every environment's rays in one call when no disc is active (static scenes):
+        a call per robot costs a kernel launch each."""
+        s = core.sim
+        self._cached = None
+        if not s.disc_active.any():
+            inc = 2.0 * math.pi / self.rays
+            self._cached = s.scan(s.pose[:, 0], s.pose[:, 1], s.pose[:, 2], None,
+                                  np.arange(self.rays) * inc)  # fmt: skip
+
     def __call__(self, core: NavCore, i: int, stamp: float | None = None) -> LaserScan:
         s = core.sim
         inc = 2.0 * math.pi / self.rays
-        on = s.disc_active[i]
-        discs = np.c_[s.disc_pos[i, on], s.disc_radius[on]]
-        x, y, th = s.pose[i]
-        r = s.scan([x], [y], [th], discs, np.arange(self.rays) * inc)[0]
+        if getattr(self, "_cached", None) is not None:
+            r = self._cached[i]
+        else:
+            on = s.disc_active[i]
+            discs = np.c_[s.disc_pos[i, on], s.disc_radius[on]]
+            x, y, th = s.pose[i]
+            r = s.scan([x], [y], [th], discs, np.arange(self.rays) * inc)[0]
         miss = r >= self.range_max  # the simulator reports no return as its range_max
         r = r * (1.0 + self.noise * self.rng.standard_normal(self.rays))
         r[miss | (r > self.range_max) | (self.rng.random(self.rays) < self.dropout)] = math.inf
@@ -146,6 +159,8 @@ def drive_episodes(
     while running.any():
         ref = reference.controller.act_batch(core.obs) if reference is not None else None
         actions = [_zero_action(core)] * n  # finished episodes: stepped on, not counted
+        if hasattr(scan, "prepare"):
+            scan.prepare(core)
         for i in np.flatnonzero(running):
             t = float(core.sim.steps[i]) * dt
             truth = sim_obstacles(core, i) if obstacles == "truth" else None
