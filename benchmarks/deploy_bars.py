@@ -35,7 +35,7 @@ MODELS = Path(__file__).resolve().parent.parent / "models"
 
 def _models(args, kinds: tuple[str, ...]) -> list[Path]:
     if args.model:
-        return [Path(m) for m in args.model]
+        return [Path(m).resolve() for m in args.model]
     return [p for p in sorted(MODELS.glob("*/*")) if p.parent.name.endswith(kinds)]
 
 
