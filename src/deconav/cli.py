@@ -11,6 +11,9 @@
     deconav bench sim|train [--json] [--quick]         speed, beside IR-SIM / Stable-Baselines3
     deconav import-map FILE.ifc|FILE.dxf --out DIR     a building storey or CAD plan to a scenario
     deconav sites [--seed S] [--grid 4x4] --out x.png  contact sheet of generated floors
+    deconav export MODEL --out policy.onnx             the policy as an ONNX graph
+    deconav ros-node MODEL                             drive a ROS 1 robot (/scan, /odom -> /cmd_vel)
+    deconav ros-sim SCENARIO                           the simulator as a ROS 1 robot
 
 Bad input (unknown scenario, malformed YAML, missing or corrupt files) prints one line naming the
 file and field and exits with status 2.
@@ -336,6 +339,53 @@ _SEED = {"type": seed_arg, "metavar": "SEED"}
 _WORKERS = {"type": count_arg(MAX_WORKERS, "--workers"), "metavar": "N"}
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from deconav.deploy.export import export_onnx
+
+    meta = export_onnx(args.model, args.out, scenario=args.scenario)
+    print(f"{args.out}: {meta['obs_dim']} observation values -> {meta['action_type']} action")
+    return 0
+
+
+def _cmd_ros_node(args: argparse.Namespace) -> int:
+    from deconav.deploy.ros import run_node
+
+    return run_node(args.model, args.scenario, backend=args.backend)
+
+
+def _cmd_ros_sim(args: argparse.Namespace) -> int:
+    from deconav.deploy.ros import run_sim
+
+    return run_sim(
+        args.scenario, episodes=args.episodes, seed=args.seed, out=args.out, beams=args.beams,
+        cmd_timeout=args.cmd_timeout,
+    )  # fmt: skip
+
+
+def _add_deploy_commands(sub) -> None:
+    x = sub.add_parser("export", help="write a trained policy as an ONNX graph")
+    x.add_argument("model", help="run directory or model file")
+    x.add_argument("--out", required=True, help="output file, .onnx")
+    x.add_argument("--scenario", help="scenario of the observation's scales (default: the model's)")
+    x.set_defaults(func=_cmd_export)
+    n = sub.add_parser("ros-node", help="drive a ROS 1 robot with a trained policy")
+    n.add_argument("model", help="run directory, model file or exported .onnx")
+    n.add_argument("--scenario", help="the map and scales (default: the model's scenario)")
+    n.add_argument("--backend", default="auto", help="auto, torch or onnx")
+    n.set_defaults(func=_cmd_ros_node)
+    s = sub.add_parser("ros-sim", help="the simulator as a ROS 1 robot (/scan, /odom, /tf, /clock)")
+    s.add_argument("scenario", help="built-in scenario name or scenario YAML path")
+    s.add_argument("--episodes", type=int, default=20, help="episodes, then exit (default 20)")
+    s.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
+    s.add_argument("--out", help="write the episodes' outcomes to this JSON file")
+    s.add_argument("--beams", type=int, help="scan rays over the circle (default: the scenario's)")
+    s.add_argument(
+        "--cmd-timeout", type=float, default=2.0,
+        help="wall seconds to wait for the command answering a scan (then zero; default 2)",
+    )  # fmt: skip
+    s.set_defaults(func=_cmd_ros_sim)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="deconav",
@@ -517,11 +567,14 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--room-layer", help="DXF: layer of closed room outlines named by text")
     im.add_argument("--name", help="scenario name (default from the file and storey)")
     im.set_defaults(func=_cmd_import_map)
+    _add_deploy_commands(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
+    # ROS remappings and private parameters (name:=value) are rospy's, read from sys.argv.
+    argv = [a for a in (sys.argv[1:] if argv is None else argv) if ":=" not in a]
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # a usage error (printed on one line) or --help

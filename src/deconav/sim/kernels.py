@@ -279,9 +279,9 @@ def _edges_windowed(pos, lo, hi, side, j0, j1, u, v, th, swapped, inv, dirs, rma
         else:
             a0 = _atan2_approx(lo_j - v, gap)
             a1 = _atan2_approx(hi_j - v, gap)
-        span = _wrap(a1 - a0)
+        span = wrap_angle(a1 - a0)
         first = a0 if span >= 0.0 else a1
-        b = int(math.floor(_wrap(first - th) / spacing)) - slack
+        b = int(math.floor(wrap_angle(first - th) / spacing)) - slack
         b = b % n_beams  # once per edge; numba follows Python: never negative
         count = min(int(math.ceil(abs(span) / spacing)) + 2 * slack + 1, n_beams)
         for _ in range(count):
@@ -389,7 +389,7 @@ def _cast_disc_window(x, y, th, bc, bs, cx, cy, r, rmax, t):
 
 
 @njit(cache=True, inline="always")
-def _wrap(a):
+def wrap_angle(a):
     """``a`` wrapped to [-pi, pi). Angles here are at most a turn or two out, so subtracting
     turns beats a floating-point modulo; far-out (or non-finite) values take the modulo."""
     if -math.pi <= a < math.pi:
@@ -433,7 +433,7 @@ def _sense(
     dx = goal[i, 0] - x
     dy = goal[i, 1] - y
     goal_dist[i] = math.hypot(dx, dy)
-    heading_err[i] = _wrap(math.atan2(dy, dx) - th)
+    heading_err[i] = wrap_angle(math.atan2(dy, dx) - th)
     windowed = beam_cos.shape[0] >= WINDOW_BEAMS
     _cast_map(
         march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
@@ -578,7 +578,7 @@ def _step_envs(
         path_len[i] += v * dt  # arc length driven
         pose[i, 0] = x
         pose[i, 1] = y
-        pose[i, 2] = _wrap(th2)
+        pose[i, 2] = wrap_angle(th2)
         steps[i] += 1
 
         # Moving and appearing obstacles.
