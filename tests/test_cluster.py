@@ -287,7 +287,7 @@ def test_the_local_backend_does_not_import_ray(tmp_path):
     code = (
         "import sys; from deconav.cli import main; "
         f"assert main(['sweep', {str(_spec(tmp_path, 'scenarios: [x]'))!r}]) == 2; "
-        "from deconav.evaluation.jobs import make_backend, run_jobs, eval_job; "
+        "from deconav.evaluation.backends import make_backend; from deconav.evaluation.jobs import run_jobs, eval_job; "
         f"run_jobs([eval_job('e', 'env1-static', 'astar', 1, {str(tmp_path / 'a.json')!r})], "
         "backend=make_backend('local'), echo=lambda _: None); "
         "assert 'ray' not in sys.modules, 'ray imported'"

@@ -253,7 +253,7 @@ def _backend(args: argparse.Namespace):
     """The job backend of ``--backend``/``--address``/``--workers``, closed on exit."""
     import contextlib
 
-    from deconav.evaluation.jobs import make_backend
+    from deconav.evaluation.backends import make_backend
 
     backend = make_backend(args.backend, workers=args.workers, address=args.address)
     return contextlib.closing(backend)
@@ -375,8 +375,11 @@ def _add_deploy_commands(sub) -> None:
     n.set_defaults(func=_cmd_ros_node)
     s = sub.add_parser("ros-sim", help="the simulator as a ROS 1 robot (/scan, /odom, /tf, /clock)")
     s.add_argument("scenario", help="built-in scenario name or scenario YAML path")
-    s.add_argument("--episodes", type=int, default=20, help="episodes, then exit (default 20)")
-    s.add_argument("--seed", type=int, default=0, help="suite seed: episode k has seed S + k")
+    s.add_argument(
+        "--episodes", type=count_arg(MAX_EPISODES, "--episodes"), default=20,
+        help="episodes, then exit (default 20)",
+    )  # fmt: skip
+    s.add_argument("--seed", **_SEED, default=0, help="suite seed: episode k has seed S + k")
     s.add_argument("--out", help="write the episodes' outcomes to this JSON file")
     s.add_argument("--beams", type=int, help="scan rays over the circle (default: the scenario's)")
     s.add_argument(
@@ -386,16 +389,43 @@ def _add_deploy_commands(sub) -> None:
     s.set_defaults(func=_cmd_ros_sim)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
-        prog="deconav",
-        description="Train and benchmark path planners for interior-decoration robots.",
-    )
-    sub = p.add_subparsers(dest="command", required=True)
-
+def _add_map_commands(sub) -> None:
+    """``scenarios``, ``sites`` and ``import-map``: the worlds to drive in."""
     s = sub.add_parser("scenarios", help="list the built-in scenarios")
     s.set_defaults(func=_cmd_scenarios)
 
+    st = sub.add_parser("sites", help="contact sheet of a site scenario's layouts (PNG)")
+    st.add_argument(
+        "--scenario", default="site-dynamic", help="site scenario (default site-dynamic)"
+    )
+    st.add_argument("--seed", **_SEED, default=0, help="first layout seed (default 0)")
+    st.add_argument("--grid", default="4x4", help="COLSxROWS layouts (default 4x4)")
+    st.add_argument("--out", required=True, help="output PNG")
+    st.set_defaults(func=_cmd_sites)
+
+    im = sub.add_parser(
+        "import-map", help="an IFC storey or a DXF plan to a map_server map and a scenario"
+    )
+    im.add_argument("file", help="building model (.ifc) or CAD drawing (.dxf)")
+    im.add_argument("--out", required=True, help="directory for map.yaml, map.pgm, scenario.yaml")
+    im.add_argument("--storey", help="IFC: storey name or index, lowest first (default 0)")
+    im.add_argument(
+        "--cut-height", type=float, default=1.0, help="IFC: section height above the floor, m"
+    )
+    im.add_argument("--resolution", type=float, default=0.05, help="cell size, m (default 0.05)")
+    im.add_argument("--margin", type=float, default=0.5, help="free border, m (default 0.5)")
+    im.add_argument("--layers", help="DXF: obstacle layers, comma-separated (WALLS,COLUMNS)")
+    im.add_argument("--units", help="DXF: drawing unit m, cm, mm, in or ft (default $INSUNITS)")
+    im.add_argument(
+        "--wall-thickness", type=float, default=0.15, help="DXF: width of wall lines, m"
+    )
+    im.add_argument("--room-layer", help="DXF: layer of closed room outlines named by text")
+    im.add_argument("--name", help="scenario name (default from the file and storey)")
+    im.set_defaults(func=_cmd_import_map)
+
+
+def _add_learning_commands(sub) -> None:
+    """``train`` and ``imitate``."""
     t = sub.add_parser("train", help="train a PPO-family or DDPG policy")
     t.add_argument(
         "scenario",
@@ -456,6 +486,9 @@ def build_parser() -> argparse.ArgumentParser:
     im.add_argument("--resume", metavar="DIR", help="continue the run in DIR after its last round")
     im.set_defaults(func=_cmd_imitate)
 
+
+def _add_evaluation_commands(sub) -> None:
+    """``eval`` and ``render``."""
     e = sub.add_parser(
         "eval",
         help="evaluate a controller on a seeded episode suite",
@@ -503,6 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_shield_arguments(r)
     r.set_defaults(func=_cmd_render)
 
+
+def _add_experiment_commands(sub) -> None:
+    """``reproduce``, ``sweep``, ``tune`` and ``bench``."""
     rp = sub.add_parser("reproduce", help="the paper's experiments: train, evaluate, report")
     rp.add_argument("--quick", action="store_true", help="the quick profile (under 15 minutes)")
     rp.add_argument("--profile", default="full", help="full (default), quick or smoke (CI)")
@@ -529,15 +565,6 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--address", help="Ray cluster: auto or HOST:PORT (default: start one here)")
     tu.set_defaults(func=_cmd_tune)
 
-    st = sub.add_parser("sites", help="contact sheet of a site scenario's layouts (PNG)")
-    st.add_argument(
-        "--scenario", default="site-dynamic", help="site scenario (default site-dynamic)"
-    )
-    st.add_argument("--seed", **_SEED, default=0, help="first layout seed (default 0)")
-    st.add_argument("--grid", default="4x4", help="COLSxROWS layouts (default 4x4)")
-    st.add_argument("--out", required=True, help="output PNG")
-    st.set_defaults(func=_cmd_sites)
-
     b = sub.add_parser("bench", help="measure speed")
     b.add_argument(
         "what", help="sim: simulator env-steps/s beside IR-SIM; train: PPO beside SB3 PPO"
@@ -548,25 +575,18 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-busy", action="store_true", help="skip the rates beside one busy process")
     b.set_defaults(func=_cmd_bench)
 
-    im = sub.add_parser(
-        "import-map", help="an IFC storey or a DXF plan to a map_server map and a scenario"
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="deconav",
+        description="Train and benchmark path planners for interior-decoration robots.",
     )
-    im.add_argument("file", help="building model (.ifc) or CAD drawing (.dxf)")
-    im.add_argument("--out", required=True, help="directory for map.yaml, map.pgm, scenario.yaml")
-    im.add_argument("--storey", help="IFC: storey name or index, lowest first (default 0)")
-    im.add_argument(
-        "--cut-height", type=float, default=1.0, help="IFC: section height above the floor, m"
-    )
-    im.add_argument("--resolution", type=float, default=0.05, help="cell size, m (default 0.05)")
-    im.add_argument("--margin", type=float, default=0.5, help="free border, m (default 0.5)")
-    im.add_argument("--layers", help="DXF: obstacle layers, comma-separated (WALLS,COLUMNS)")
-    im.add_argument("--units", help="DXF: drawing unit m, cm, mm, in or ft (default $INSUNITS)")
-    im.add_argument(
-        "--wall-thickness", type=float, default=0.15, help="DXF: width of wall lines, m"
-    )
-    im.add_argument("--room-layer", help="DXF: layer of closed room outlines named by text")
-    im.add_argument("--name", help="scenario name (default from the file and storey)")
-    im.set_defaults(func=_cmd_import_map)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    _add_map_commands(sub)
+    _add_learning_commands(sub)
+    _add_evaluation_commands(sub)
+    _add_experiment_commands(sub)
     _add_deploy_commands(sub)
     return p
 

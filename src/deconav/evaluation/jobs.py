@@ -4,7 +4,7 @@ Each :class:`Job` is a plain command line (``deconav train ...``, ``deconav eval
 plus the file that shows it is done, so the same list can go to any backend unchanged:
 :func:`as_shell` prints it as a script, :class:`LocalBackend` (the default) runs it in processes
 on this machine, and ``deconav.evaluation.ray_jobs.RayBackend`` runs it as Ray tasks on a
-cluster (``make_backend("ray")``; Ray is an optional extra and only that backend imports it).
+cluster (``backends.make_backend("ray")``; Ray is an optional extra and only that backend imports it).
 
 Whatever the backend, :func:`run_jobs` skips jobs whose output exists, starts a job only once the
 jobs whose outputs it reads have finished (:func:`waits_for`), resumes interrupted training runs,
@@ -188,21 +188,6 @@ def waits_for(jobs: Sequence[Job]) -> dict[str, set[str]]:
                     names.add(owner)
         deps[job.name] = names
     return deps
-
-
-def make_backend(name: str, workers: int = 2, address: str | None = None) -> Backend:
-    """The backend called ``name``: ``local`` (``workers`` processes here) or ``ray`` (tasks on
-    the Ray cluster at ``address``: ``auto``, ``HOST:PORT``, or None for a Ray started on this
-    machine with ``workers`` CPUs). Connecting happens here, so a bad address fails at once."""
-    if name == "local":
-        if address is not None:
-            raise DecoNavError("--address: only with --backend ray")
-        return LocalBackend(workers)
-    if name == "ray":
-        from deconav.evaluation.ray_jobs import RayBackend
-
-        return RayBackend(address=address, num_cpus=workers)
-    raise DecoNavError(f"--backend {name}: unknown; use one of {', '.join(BACKENDS)}")
 
 
 def run_jobs(

@@ -109,7 +109,7 @@ def reproduce(
     profile_name: str, out: str | Path, workers: int = 2, echo=print, backend: Backend | None = None
 ) -> Path:
     """Run (or reuse) every job of the profile and write ``out/report.md``, on ``backend``
-    (default: ``workers`` local processes; ``jobs.make_backend`` gives the others)."""
+    (default: ``workers`` local processes; ``backends.make_backend`` gives the others)."""
     profile = PROFILES[profile_name]
     layout = Layout(Path(out))
     layout.root.mkdir(parents=True, exist_ok=True)
