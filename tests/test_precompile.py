@@ -14,11 +14,17 @@ from numba.core.registry import CPUDispatcher
 from deconav.precompile import precompile
 precompile()
 compiled = {}
+# Public for the benchmarks' reference checks, but called only from inside other kernels, which
+# compile them in: a Python call would be a signature of its own that nothing in deconav uses.
+helpers = {"deconav.sim.kernels.bounce", "deconav.sim.kernels.unicycle_step"}
 for name in ("deconav.sim.kernels", "deconav.envs.observe", "deconav.envs.lookahead",
              "deconav.planners.astar", "deconav.planners.rrt"):
     for attr, fn in vars(importlib.import_module(name)).items():
-        # Public kernels are the ones called from Python; private ones compile into them.
-        if isinstance(fn, CPUDispatcher) and fn.__module__ == name and attr[0] != "_":
+        # Public kernels are the ones called from Python; private and always-inlined ones
+        # compile into them.
+        inlined = isinstance(fn, CPUDispatcher) and fn.targetoptions.get("inline") == "always"
+        helper = inlined or f"{name}.{attr}" in helpers
+        if isinstance(fn, CPUDispatcher) and fn.__module__ == name and attr[0] != "_" and not helper:
             if fn.targetoptions.get("parallel") and numba.config.NUMBA_NUM_THREADS == 1:
                 continue  # one thread: the pool drivers are never used
             compiled[f"{name}.{attr}"] = bool(fn.signatures)

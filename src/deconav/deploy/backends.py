@@ -90,7 +90,9 @@ class OnnxPolicy:
         self._input = self.session.get_inputs()[0].name
 
     def env_options(self) -> dict[str, Any]:
-        return dict(self.meta["env_options"])
+        # JSON has no tuples: the velocity levels come back as lists.
+        options = self.meta["env_options"]
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in options.items()}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         scores, action = self.session.run(None, {self._input: obs[None].astype(np.float32)})

@@ -101,7 +101,8 @@ def _positive(spec_path: Path, data: dict, key: str, default):
 
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and check a sweep spec; every run's config is checked too, before anything runs."""
-    from deconav.agents.config import parse_overrides, read_yaml, train_config
+    from deconav.agents.config import parse_overrides, train_config
+    from deconav.agents.settings import read_yaml
     from deconav.envs.scenario import load_scenario
 
     path = Path(path)

@@ -59,7 +59,8 @@ def _integer(path, data, key, default, low=1):
 def load_spec(path: str | Path, algo: str) -> dict[str, Any]:
     """Read and check a tune spec (module docstring); the fixed fields and every distribution's
     bounds are checked against the variant's config before anything runs."""
-    from deconav.agents.config import read_yaml, train_config
+    from deconav.agents.config import train_config
+    from deconav.agents.settings import read_yaml
 
     path = Path(path)
     data = read_yaml(path)
