@@ -24,7 +24,7 @@ from deconav.cli import main  # noqa: E402
 from deconav.envs.scenario import load_scenario  # noqa: E402
 from deconav.errors import DecoNavError  # noqa: E402
 from deconav.sim.batch import BatchSim  # noqa: E402
-from deconav.sim.grid import load_map_server  # noqa: E402
+from deconav.sim.grid import load_map_server, region_mask  # noqa: E402
 
 RES = 0.05
 ROBOT = 0.2  # the default collision radius
@@ -174,6 +174,57 @@ def test_room_names_as_start_and_goal_regions(ifc_out, tmp_path):
     (tmp / "out" / "bad.yaml").write_text(text.replace("['0.02']", "[Attic]"))
     with pytest.raises(DecoNavError, match=r"goal_regions\[0\].*no room named 'Attic'.*Kitchen"):
         load_scenario(tmp / "out" / "bad.yaml")
+
+
+def test_construction_scenario_lays_clutter_and_workers_over_the_plan(ifc_out):
+    """scenario-construction.yaml: the imported plan is the known structure; clutter and
+    workers are drawn per episode seed, only on the plan's free cells inside the rooms, never
+    cutting a room off; rooms still work as start and goal regions."""
+    from deconav.buildings.checks import room_distances
+    from deconav.envs import sites
+
+    out = ifc_out[0] / "out"
+    sc = load_scenario(out / "scenario-construction.yaml")
+    imported = load_map_server(out / "map.yaml")
+    assert sc.site is not None and sc.site.clutter is not None and sc.site.crowd is not None
+    assert [r.long_name for r in sc.rooms] == ["Kitchen", "Living"]
+    inside = np.logical_or.reduce([region_mask(imported, tuple(r.outline)) for r in sc.rooms])
+    outlines = [r.outline for r in sc.rooms]
+    # The part of the plan the robot reaches from the kitchen (the fixture has no entrance:
+    # the free space round the building is another piece); the living room is in it too.
+    labels, _ = ndimage.label(imported.clearance >= ROBOT)
+    reach = labels == labels[imported.world_to_cell(2.5, 2.4)]
+    assert reach[imported.world_to_cell(5.0, 0.6)]
+    seeds = range(12)
+    grids, discs = {}, {}
+    for seed in seeds:
+        ep = sites.episode_scenario(sc, seed)
+        plan, grid = ep.known_plan.occupied, ep.world.grid.occupied
+        assert np.array_equal(plan, imported.occupied)  # the known plan is the imported map
+        assert ep.world.grid.origin == imported.origin and grid.shape == plan.shape
+        assert (grid >= plan).all()  # clutter only adds, on free cells of the plan ...
+        assert not (grid & ~plan & ~inside).any()  # ... inside the rooms, not in the door
+        D = room_distances(ep.world.grid, outlines, ep.world.robot.collision_radius, reach)
+        assert np.isfinite(D).all(), seed  # every room still reachable through the door
+        grids[seed], discs[seed] = grid, [(d.radius, d.waypoints) for d in ep.world.discs]
+        assert 1 <= sum(d.motion == "patrol" for d in ep.world.discs) <= 4  # workers and drops
+    assert all((grids[s] & ~imported.occupied).any() for s in seeds)  # every floor has clutter
+    assert len({grids[s].tobytes() for s in seeds}) == len(seeds)  # a layout per seed
+    sites._RECENT.clear()  # drawn again from scratch, in another order: the same floors
+    for seed in reversed(seeds):
+        ep = sites.episode_scenario(sc, seed)
+        assert np.array_equal(ep.world.grid.occupied, grids[seed])
+        assert [(d.radius, d.waypoints) for d in ep.world.discs] == discs[seed]
+    # Rooms as start and goal regions, inherited through extends
+    (out / "rooms-construction.yaml").write_text(
+        "extends: scenario-construction.yaml\n"
+        "episode: {start_regions: [Kitchen], goal_regions: ['0.02']}\n"
+    )
+    sc = load_scenario(out / "rooms-construction.yaml")
+    sim = BatchSim(sites.episode_scenario(sc, 5).world, 4, seed=0)
+    assert len(sim.start_cands) and len(sim.goal_cands)
+    assert shapely.contains_xy(box(0.1, 0.1, 2.95, 3.9), *sim.start_cands.T).all()
+    assert shapely.contains_xy(box(3.05, 0.1, 5.9, 3.9), *sim.goal_cands.T).all()
 
 
 def test_render_labels_the_rooms(ifc_out):

@@ -204,7 +204,8 @@ def episode_steps(grid: OccupancyGrid, v_max: float = 0.22, dt: float = 0.2) -> 
 def write_plan(
     plan: Plan, out_dir: str | Path, resolution: float, name: str, margin: float = 0.5
 ) -> tuple[Path, OccupancyGrid]:
-    """Rasterise ``plan`` and write ``out_dir/map.yaml`` + ``map.pgm`` and ``scenario.yaml``.
+    """Rasterise ``plan`` and write ``out_dir/map.yaml`` + ``map.pgm``, ``scenario.yaml`` and
+    ``scenario-construction.yaml`` (:func:`construction_scenario`).
 
     Args:
         plan: what an importer read.
@@ -251,7 +252,32 @@ def write_plan(
         )
     path = out / "scenario.yaml"
     path.write_text(text)
+    (out / CONSTRUCTION).write_text(construction_scenario(name, path.name))
     return path, grid
+
+
+CONSTRUCTION = "scenario-construction.yaml"
+"""The second scenario :func:`write_plan` writes: the plan as it looks during construction."""
+
+
+def construction_scenario(name: str, plan_scenario: str) -> str:
+    """The text of a scenario that lays the construction-floor generator's clutter and workers
+    (drawn per episode seed, docs/sites.md) over the imported plan ``plan_scenario``, which
+    stays the known structure; its rooms and start / goal regions are inherited."""
+    head = {
+        "name": f"{name}-construction",
+        "description": f"{name} during construction: clutter and workers drawn per episode seed",
+        "extends": plan_scenario,
+        "clutter": {"narrowest_passage": 0.7},
+        "crowd": {"workers": [1, 3], "drops": [0, 1]},
+    }
+    return (
+        f"# {plan_scenario} (the known plan, its rooms and regions) with construction clutter\n"
+        "# and workers over it, drawn per episode seed; fields in docs/scenarios.md\n"
+        + yaml.safe_dump(
+            head, sort_keys=False, allow_unicode=True, width=100, default_flow_style=None
+        )
+    )
 
 
 def _room_entry(room: RoomOutline) -> dict:

@@ -21,7 +21,7 @@ import numpy as np
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim.clutter import ClutterParams, Plan
 from deconav.sim.crowd import CrowdParams
-from deconav.sim.grid import OccupancyGrid
+from deconav.sim.grid import OccupancyGrid, region_mask
 from deconav.sim.layout import SiteLayout, SiteRecipe, site_layout
 from deconav.sim.sites import FloorParams
 from deconav.sim.world import RobotSpec
@@ -109,12 +109,21 @@ def _route_keep_out(grid: OccupancyGrid, discs) -> np.ndarray:
 
 
 def user_plan(scenario) -> Plan:
-    """The prepared plan of a site scenario over a fixed map (computed once, kept)."""
+    """The prepared plan of a site scenario over a fixed map (computed once, kept).
+
+    With named rooms (an imported building), clutter stays inside the rooms (not outside the
+    building, not in a door opening between two rooms) and may cut no room off."""
     cached = getattr(scenario, "_site_plan", None)
     if cached is None:
-        w = scenario.world
-        cached = Plan(scenario.plan, w.robot.collision_radius, scenario.site.narrowest,
-                      keep_out=_route_keep_out(scenario.plan, w.discs))  # fmt: skip
+        w, grid = scenario.world, scenario.plan
+        keep = _route_keep_out(grid, w.discs)
+        outlines = [tuple(room.outline) for room in scenario.rooms]
+        inside = None
+        if outlines:
+            inside = np.logical_or.reduce([region_mask(grid, o) for o in outlines])
+            keep |= ~inside
+        cached = Plan(grid, w.robot.collision_radius, scenario.site.narrowest, rooms=outlines,
+                      keep_out=keep, floor=inside)  # fmt: skip
         scenario._site_plan = cached
     return cached
 

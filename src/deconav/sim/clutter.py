@@ -32,7 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from deconav.errors import ConfigError
-from deconav.sim.grid import OccupancyGrid
+from deconav.sim.grid import OccupancyGrid, region_mask
 from deconav.sim.sites import CLUTTER_TAG, _check_ranges, layer_rng
 
 MAX_ATTEMPTS = 8
@@ -114,9 +114,15 @@ class Plan:
     grid: OccupancyGrid
     robot_radius: float
     narrowest: float
-    rooms: list[tuple[float, float, float, float]] = field(default_factory=list)
+    rooms: list[tuple] = field(default_factory=list)
+    """Rooms no clutter may cut off: rectangles ``(xmin, ymin, xmax, ymax)`` (a generated
+    floor's) or outlines ``((x, y), ...)`` (an imported building's rooms)."""
     keep_out: np.ndarray | None = None
     """Cells no clutter may cover (in and before doors)."""
+    floor: np.ndarray | None = None
+    """Cells of the floor proper (an imported building's rooms), if not the whole map: the
+    main drivable part is then the piece with most of them, not the largest piece (the free
+    space round a building without an entrance may be larger than the building)."""
 
     def __post_init__(self) -> None:
         g = self.grid
@@ -129,7 +135,9 @@ class Plan:
         labels, n = ndimage.label(drivable)
         if n == 0:
             raise ConfigError(None, "map", "the plan has no free space wide enough for the robot")
-        sizes = np.bincount(labels.ravel())[1:]
+        sizes = np.bincount(
+            labels.ravel() if self.floor is None else labels[self.floor], minlength=n + 1
+        )[1:]
         self.main = labels == 1 + int(np.argmax(sizes))
         self.area = float(self.main.sum()) * g.resolution**2
         self.free_cells = np.flatnonzero(self.main)
@@ -141,7 +149,11 @@ class Plan:
         if self.keep_out is None:
             self.keep_out = np.zeros_like(occ)
         self.room_cells = []
-        for x0, y0, x1, y1 in self.rooms:
+        for room in self.rooms:
+            if np.ndim(room[0]) == 1:  # an outline: its cells
+                self.room_cells.append(region_mask(g, tuple(room)))
+                continue
+            x0, y0, x1, y1 = room
             (ra, ca), (rb, cb) = g.world_to_cell(x0, y0), g.world_to_cell(x1, y1)
             self.room_cells.append((slice(max(ra, 0), rb + 1), slice(max(ca, 0), cb + 1)))
 
