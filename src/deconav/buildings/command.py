@@ -40,7 +40,8 @@ def import_map(
 
     Args:
         file: the building model or drawing.
-        out: output directory for ``map.yaml``, ``map.pgm`` and ``scenario.yaml``.
+        out: output directory for ``map.yaml``, ``map.pgm``, ``scenario.yaml`` and
+            ``scenario-construction.yaml`` (the plan with clutter and workers, docs/buildings.md).
         storey: IFC only: the storey's name or index (lowest first); default the lowest.
         cut_height: IFC only: the section plane's height above the storey's floor, metres.
         resolution: cell size, metres.
