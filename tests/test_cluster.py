@@ -357,7 +357,8 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
     from deconav.evaluation.ray_jobs import RayBackend
 
     monkeypatch.chdir(tmp_path)
-    run, steps = "runs/ppo-s", 24 * 512
+    # Long enough that the run cannot finish before the Ctrl-C on a fast, quiet machine.
+    run, steps = "runs/ppo-s", 100 * 512
     job = train_job("train/ctrl-c", "env1-static", "ppo-s", steps, 0, run,
                     ("num_envs=8", "n_steps=64", "tensorboard=false", "eval_every=100000"))  # fmt: skip
     metrics = tmp_path / run / "metrics.csv"
@@ -379,7 +380,7 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
         backend.close()
     assert (tmp_path / run / "checkpoint.pt").is_file() and not job.done
     stopped_at = len(metrics.read_text().splitlines()) - 1
-    assert stopped_at < 24  # stopped, not run to the end
+    assert stopped_at < 100  # stopped, not run to the end
     backend = RayBackend(cluster)
     try:
         run_jobs([job], echo=lambda _: None, backend=backend)
