@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import socket
 import subprocess
@@ -47,7 +48,11 @@ def _stop_group(pgid: int) -> None:
 
 @pytest.fixture(scope="module")
 def cluster():
-    """The address of a two-node Ray cluster on this machine."""
+    """The address of a two-node Ray cluster on this machine. Ray 2.61 and later require a
+    token on every cluster: one shared secret, in the environment of the nodes and the driver
+    (older Ray ignores it)."""
+    token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
+    assert token
     port = _free_port()
     temp = tempfile.mkdtemp(prefix="dnray", dir="/tmp")  # short: Ray's socket paths are limited
     groups = []
@@ -162,16 +167,18 @@ def test_a_killed_worker_is_retried_and_its_training_resumes(cluster, tmp_path, 
 
     monkeypatch.chdir(tmp_path)
     run = "runs/ppo-s"
-    steps = 12 * 512
+    steps = 24 * 512
     job = train_job("train/kill", "env1-static", "ppo-s", steps, 0, run,
-                    ("num_envs=8", "n_steps=64", "tensorboard=false", "eval_every=100000"))  # fmt: skip
+                    ("num_envs=8", "n_steps=64", "tensorboard=false", "eval_every=100000",
+                     "checkpoint_every=1024"))  # fmt: skip
     killed = []
 
     def kill_the_worker():
         metrics = tmp_path / run / "metrics.csv"
         deadline = time.time() + 120
         while time.time() < deadline:  # training under way: past its imports and first update
-            if metrics.is_file() and len(metrics.read_text().splitlines()) >= 3:
+            under_way = metrics.is_file() and len(metrics.read_text().splitlines()) >= 3
+            if under_way and (tmp_path / run / "checkpoint.pt").is_file():
                 ((pid, worker),) = _children_of_ray_workers(run)
                 os.kill(worker, signal.SIGKILL)
                 killed.append(worker)

@@ -243,10 +243,14 @@ def tune(scenario: str, algo: str, spec_path: str | Path, out: str | Path,
     )  # fmt: skip
     echo(f"tune: {spec['samples']} trials of {spec['steps']:,} steps on "
          f"{int(ray.cluster_resources().get('CPU', 1))} CPUs; trials in {out / 'trials'}")  # fmt: skip
+    sigint = signal.getsignal(signal.SIGINT)
     try:
         results = tuner.fit()
     finally:
         ray.shutdown()
+        # Tune leaves its own Ctrl-C handler installed; later work in this process (a caller's
+        # own run, the next test) must get KeyboardInterrupt again.
+        signal.signal(signal.SIGINT, sigint)
     config, summary = best_trial(results)
     trials = [{"trial": Path(r.path).name, "config": r.config,
                "evaluations": [] if r.metrics_dataframe is None else
