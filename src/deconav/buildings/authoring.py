@@ -148,28 +148,26 @@ def add_door(model, wall, along: float, width: float, height: float = 2.1, name=
     floor to ``height``; the importer takes doors as open. (The door and window representations
     take project units, the wall and slab ones metres.)
     """
-    opening, origin, angle, z = _opening(model, wall, along, width, 0.0, height)
-    rep = ifcopenshell.api.run(
-        "geometry.add_door_representation", model, context=_body(model),
-        overall_height=height / _scale(model), overall_width=width / _scale(model),
-    )  # fmt: skip
-    container = wall.ContainedInStructure[0].RelatingStructure
-    door = _element(model, container, "IfcDoor", name, rep, origin, z, angle)
-    ifcopenshell.api.run("feature.add_filling", model, opening=opening, element=door)
-    return door
+    return _filled_opening(model, wall, "IfcDoor", along, width, 0.0, height, name)
 
 
 def add_window(model, wall, along: float, width: float, sill: float, height: float, name=None):
     """A window ``width`` m wide in ``wall`` with its sill ``sill`` m above the floor."""
-    opening, origin, angle, z = _opening(model, wall, along, width, sill, height)
+    return _filled_opening(model, wall, "IfcWindow", along, width, sill, height, name)
+
+
+def _filled_opening(model, wall, ifc_class: str, along, width, bottom, height, name):
+    """An opening cut in ``wall`` and filled by a door or window (``ifc_class``) of its size."""
+    opening, origin, angle, z = _opening(model, wall, along, width, bottom, height)
+    kind = "door" if ifc_class == "IfcDoor" else "window"
     rep = ifcopenshell.api.run(
-        "geometry.add_window_representation", model, context=_body(model),
+        f"geometry.add_{kind}_representation", model, context=_body(model),
         overall_height=height / _scale(model), overall_width=width / _scale(model),
     )  # fmt: skip
     container = wall.ContainedInStructure[0].RelatingStructure
-    window = _element(model, container, "IfcWindow", name, rep, origin, z, angle)
-    ifcopenshell.api.run("feature.add_filling", model, opening=opening, element=window)
-    return window
+    filling = _element(model, container, ifc_class, name, rep, origin, z, angle)
+    ifcopenshell.api.run("feature.add_filling", model, opening=opening, element=filling)
+    return filling
 
 
 def _prism(model, polygon: Sequence[Point], depth: float):
