@@ -41,7 +41,7 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
     ox, oy = sim.origin
     running = np.ones(episodes, dtype=bool)
     counts = {"static": 0, "robot drove in": 0, "disc ran in": 0}
-    by_motion = {MOTIONS[k]: 0 for k in sorted(set(sim.disc_kind.tolist()))}
+    by_motion = {MOTIONS[k]: 0 for k in sorted(set(sim.disc_kind[0].tolist()))}
     ahead = standing = 0
     where = []  # (x, y, cause) of every collision, for the map
     n_coll = n_done = 0
@@ -60,13 +60,13 @@ def collision_causes(scenario: str, controller: str, episodes: int, seed: int = 
                 continue
             active = np.flatnonzero(sim.disc_active[i])
             rel = sim.disc_pos[i, active] - [x, y]
-            gap = np.hypot(*rel.T) - sim.disc_radius[active]
+            gap = np.hypot(*rel.T) - sim.disc_radius[i, active]
             m = int(np.argmin(gap))
             u = rel[m] / max(np.hypot(*rel[m]), 1e-9)  # robot -> disc
             robot_in = sim.vel[i, 0] * (math.cos(th) * u[0] + math.sin(th) * u[1])
             disc_in = -float(sim.disc_vel[i, active[m]] @ u)
             counts["robot drove in" if robot_in >= disc_in else "disc ran in"] += 1
-            motion = MOTIONS[sim.disc_kind[active[m]]]
+            motion = MOTIONS[sim.disc_kind[i, active[m]]]
             by_motion[motion] += 1
             where.append((float(x), float(y), motion))
             bearing = math.atan2(u[1], u[0]) - th

@@ -48,7 +48,7 @@ def solve(core: NavCore, beam: int) -> list[int] | None:
     sim, world = core.sim, core.world
     start, goal = tuple(sim.pose[0]), tuple(sim.goal[0])
     centres, active = disc_trajectories(core, world.episode.max_steps)
-    radii = sim.disc_radius
+    radii = sim.disc_radius[0]
     geo = GeodesicField(world.grid, world.robot.collision_radius)
     field = geo.compute(*goal)
     res = search(

@@ -83,7 +83,7 @@ class TrueFutureCore(NavCore):
             np.asarray(rows), s.pose, s.vel, self.action_table, h, cfg.lookahead_switch,
             self.world.episode.dt, robot.v_max, robot.w_max, s.dv_max, s.dw_max, s.clear_field,
             s.origin[0], s.origin[1], 1.0 / s.res, robot.collision_radius, fut, fut_active,
-            s.disc_radius, true,
+            s.disc_radius[0], true,
         )  # fmt: skip
         return np.tile(true, 1 + int(cfg.lookahead_turnback))
 

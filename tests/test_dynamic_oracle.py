@@ -147,7 +147,7 @@ def _drive_predictive(margin: float, steps: int):
         actions.append(ctrl.act(core.obs[0], {}))
         outcome = int(core.step(np.array([actions[-1]]))["outcome"][0])
         gap = np.hypot(*(core.sim.pose[0, :2] - core.sim.disc_pos[0, 0]))
-        closest = min(closest, gap - core.sim.disc_radius[0])
+        closest = min(closest, gap - core.sim.disc_radius[0, 0])
         if outcome:
             break
     return actions, closest, outcome

@@ -401,7 +401,7 @@ def _survival_reference(core, k, reflect):
     H, dt, cr = cfg.action_lookahead, core.world.episode.dt, robot.collision_radius
     acts = core.action_table
     seen = np.flatnonzero(core.tracked_discs(np.array([k]))[1][0])
-    p0, u0, r = s.disc_pos[k, seen], s.disc_vel[k, seen], s.disc_radius[seen]
+    p0, u0, r = s.disc_pos[k, seen], s.disc_vel[k, seen], s.disc_radius[k, seen]
     future = [p0 + u0 * dt * t for t in range(H + 1)]
     if reflect:
         p, u = p0[None].copy(), u0[None].copy()
@@ -471,7 +471,7 @@ def test_switching_turnback_lookahead_equals_its_definition(reflect, accel):
             ang, dist = rng.uniform(-math.pi, math.pi), rng.uniform(0.5, 1.2)
             x, y = s.disc_pos[k, m] + dist * np.array([math.cos(ang), math.sin(ang)])
             gap = clearance_many(s.clear_field, *s.origin, 1 / s.res, np.array([x]), np.array([y]))
-            near = np.hypot(*(s.disc_pos[k] - (x, y)).T) - s.disc_radius
+            near = np.hypot(*(s.disc_pos[k] - (x, y)).T) - s.disc_radius[k]
             if gap[0] > 0.3 and near.min() > 0.3:
                 s.pose[k] = (x, y, rng.uniform(-math.pi, math.pi))
                 s.vel[k] = (rng.uniform(0, 0.22), rng.uniform(-1, 1))

@@ -6,6 +6,7 @@ simulator, so they must match to rounding.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -323,11 +324,11 @@ def test_every_edge_a_cast_would_test_is_in_its_tile_list(name):
     Points include tile boundaries, where rounding picks either tile, and points beyond the
     tiled extent, which the cast serves from the outer tiles."""
     from deconav.envs.scenario import load_scenario
-    from deconav.sim.batch import _lidar_maps
+    from deconav.sim.slots import lidar_maps
 
     world = load_scenario(name).world
     framed = world.grid.framed()
-    _, ix = _lidar_maps(framed, 3.5, "edges")
+    _, ix = lidar_maps(framed, 3.5, "edges")
     x0, y0, inv_tile, cols, rows = ix.geometry
     cols, rows, tile = int(cols), int(rows), 1.0 / inv_tile
     rng = np.random.default_rng(2)
@@ -385,7 +386,8 @@ def test_tiled_ranges_are_bitwise_those_of_one_tile_holding_every_edge(name):
     x0, y0 = e.geometry[0], e.geometry[1]
     one = tile_index(e.edges, e.axis, (x0, y0, x0 + 1.0, y0 + 1.0), 1e9, tile=1e9)
     assert one.start[-1] == len(e.edges)  # one tile, every edge
-    single._edge_args = one.kernel_args
+    single.slots.write(0, dataclasses.replace(single.layout(0), edges=one))
+    single.__dict__.pop("_kernel_arg_tuples", None)  # the stacks may have grown
     rng = np.random.default_rng(0)
     for sim in (tiled, single):
         sim.reset()

@@ -171,7 +171,7 @@ def test_replanner_hits_are_the_moving_discs_only():
         hits = ctrl.hits(info["pose"])
         seen += len(hits)
         for h in hits:  # each hit lies on the surface of an active disc
-            gap = np.hypot(*(sim.disc_pos[0] - h).T) - sim.disc_radius
+            gap = np.hypot(*(sim.disc_pos[0] - h).T) - sim.disc_radius[0]
             assert np.abs(gap[sim.disc_active[0]]).min() < 0.03
     assert seen > 0
 

@@ -38,7 +38,7 @@ def sim_obstacles(core: NavCore, i: int) -> np.ndarray:
     """The true ``(k, 5)`` states ``(x, y, vx, vy, radius)`` of environment ``i``'s active discs."""
     s = core.sim
     on = s.disc_active[i]
-    return np.c_[s.disc_pos[i, on], s.disc_vel[i, on], s.disc_radius[on]]
+    return np.c_[s.disc_pos[i, on], s.disc_vel[i, on], s.disc_radius[i, on]]
 
 
 @dataclass
@@ -82,7 +82,7 @@ class TurtleBotScan:
             r = self._cached[i]
         else:
             on = s.disc_active[i]
-            discs = np.c_[s.disc_pos[i, on], s.disc_radius[on]]
+            discs = np.c_[s.disc_pos[i, on], s.disc_radius[i, on]]
             x, y, th = s.pose[i]
             r = s.scan([x], [y], [th], discs, np.arange(self.rays) * inc)[0]
         miss = r >= self.range_max  # the simulator reports no return as its range_max

@@ -224,7 +224,7 @@ class NavCore:
         its surface within the lidar's range (what a tracker reports; occlusion ignored)."""
         s = self.sim
         rel = s.disc_pos[rows] - s.pose[rows, None, :2]
-        surface = np.hypot(rel[..., 0], rel[..., 1]) - s.disc_radius
+        surface = np.hypot(rel[..., 0], rel[..., 1]) - s.disc_radius[rows]
         return surface, s.disc_active[rows] & (surface <= self.world.lidar.range_max)
 
     def obstacle_tracks(
@@ -272,7 +272,8 @@ class NavCore:
             horizon=cfg.action_lookahead, switch=cfg.lookahead_switch,
             turnback=cfg.lookahead_turnback, reflect=cfg.lookahead_reflect,
             dt=self.world.episode.dt, v_max=robot.v_max, w_max=robot.w_max, dv_max=s.dv_max,
-            dw_max=s.dw_max, clear=s.clear_field, ox=s.origin[0], oy=s.origin[1], res=s.res,
+            dw_max=s.dw_max, env_slot=s.env_slot, clear=s.slots.clear, origin=s.slots.origin,
+            res=s.res,
             inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=s.disc_pos,
             disc_vel=s.disc_vel, disc_radius=s.disc_radius, seen=seen, out=out,
         )  # fmt: skip
@@ -318,7 +319,7 @@ class NavCore:
         self.prev_cmd[0] = prev_cmd
         d = np.zeros((0, 5)) if discs is None else np.asarray(discs, dtype=np.float64)
         s.disc_pos, s.disc_vel = d[None, :, 0:2].copy(), d[None, :, 2:4].copy()
-        s.disc_radius, s.disc_active = d[:, 4].copy(), np.ones((1, len(d)), dtype=bool)
+        s.disc_radius, s.disc_active = d[None, :, 4].copy(), np.ones((1, len(d)), dtype=bool)
         return self._observe(self._every[:1])[0][0]
 
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:

@@ -87,12 +87,15 @@ def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, st
 @njit(cache=True)
 def action_survival(
     rows, pose, vel, actions, horizon, switch, turnback, reflect, dt, v_max, w_max, dv_max,
-    dw_max, clear, ox, oy, res, inv_res, collision_radius, disc_pos, disc_vel, disc_radius, seen, out,
+    dw_max, env_slot, clear, origin, res, inv_res, collision_radius, disc_pos, disc_vel,
+    disc_radius, seen, out,
 ):  # fmt: skip
     """Write ``survived / horizon`` of every action (columns) for environments ``rows`` into
     row k of ``out``; ``seen[k, m]`` says whether disc m is tracked for row k. With ``turnback``
     the columns ``A..2A-1`` are the same if every tracked disc may turn back at any moment; with
-    ``reflect`` the predicted discs bounce off the static map as the simulator's carts do."""
+    ``reflect`` the predicted discs bounce off the static map as the simulator's carts do.
+    Environment i's map is slot ``env_slot[i]`` of ``clear`` and ``origin``, its disc radii
+    ``disc_radius[i]`` (:class:`~deconav.sim.BatchSim`'s layout)."""
     n_act = actions.shape[0]
     n_disc = disc_pos.shape[1]
     # The tracked discs of one environment, compacted: their predicted paths (the same for every
@@ -118,6 +121,7 @@ def action_survival(
                 path[c, t, 1] = y
     for k in range(rows.shape[0]):
         i = rows[k]
+        clear_s, ox, oy = clear[env_slot[i]], origin[env_slot[i], 0], origin[env_slot[i], 1]
         n_seen = 0
         for m in range(n_disc):
             if not seen[k, m]:
@@ -126,12 +130,12 @@ def action_survival(
             n_seen += 1
             start[j] = disc_pos[i, m]
             u_disc[j] = disc_vel[i, m]
-            reach2[j] = (collision_radius + disc_radius[m]) ** 2
+            reach2[j] = (collision_radius + disc_radius[i, m]) ** 2
             p[0, 0] = disc_pos[i, m]
             u[0, 0] = disc_vel[i, m]
             for t in range(1, horizon + 1):
                 if reflect:
-                    bounce(0, 0, clear, ox, oy, res, inv_res, p, u, disc_radius[m], dt)
+                    bounce(0, 0, clear_s, ox, oy, res, inv_res, p, u, disc_radius[i, m], dt)
                     future[j, t] = p[0, 0]
                 else:
                     future[j, t, 0] = start[j, 0] + u_disc[j, 0] * (dt * t)
@@ -144,7 +148,7 @@ def action_survival(
             best = 0
             best_back = 0
             if horizon >= 1:
-                ok, ok_back = _clear(x1, y1, 1, clear, ox, oy, inv_res, collision_radius, n_seen,
+                ok, ok_back = _clear(x1, y1, 1, clear_s, ox, oy, inv_res, collision_radius, n_seen,
                                      future, start, u_disc, reach2, dt, turnback)  # fmt: skip
                 if ok:
                     best = 1
@@ -172,7 +176,7 @@ def action_survival(
                             )  # fmt: skip
                         # The turn-back set holds the prediction: it fails no later, so it is
                         # tested only while it has held at every step so far.
-                        ok, ok_back = _clear(x, y, t, clear, ox, oy, inv_res, collision_radius,
+                        ok, ok_back = _clear(x, y, t, clear_s, ox, oy, inv_res, collision_radius,
                                              n_seen, future, start, u_disc, reach2, dt,
                                              turnback and survived_back == t - 1)  # fmt: skip
                         if not ok:
@@ -194,6 +198,7 @@ def action_survival(
 #: The parameters of :func:`action_survival`, in order (see ``observe.OBSERVE_ARGS``).
 ACTION_SURVIVAL_ARGS = (
     "rows", "pose", "vel", "actions", "horizon", "switch", "turnback", "reflect", "dt", "v_max",
-    "w_max", "dv_max", "dw_max", "clear", "ox", "oy", "res", "inv_res", "collision_radius",
+    "w_max", "dv_max", "dw_max", "env_slot", "clear", "origin", "res", "inv_res",
+    "collision_radius",
     "disc_pos", "disc_vel", "disc_radius", "seen", "out",
 )  # fmt: skip

@@ -58,7 +58,7 @@ def draw_frame(
     for m in range(sim.disc_pos.shape[1]):
         if sim.disc_active[i, m]:
             cx, cy = sim.disc_pos[i, m]
-            ax.add_patch(Circle((cx, cy), sim.disc_radius[m], color="tab:blue", alpha=0.8))
+            ax.add_patch(Circle((cx, cy), sim.disc_radius[i, m], color="tab:blue", alpha=0.8))
     for j, p in enumerate(paths):
         p = np.asarray(p)
         if len(p):

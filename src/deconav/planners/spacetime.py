@@ -250,7 +250,7 @@ class PredictiveController:
     def _tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sim = self.core.sim
         seen = self.core.tracked_discs(slice(0, 1))[1][0]
-        return sim.disc_pos[0, seen], sim.disc_vel[0, seen], sim.disc_radius[seen]
+        return sim.disc_pos[0, seen], sim.disc_vel[0, seen], sim.disc_radius[0, seen]
 
     def _prediction(self, margin: float):
         """``discs(t)`` of the constant-velocity prediction, and the goal-distance lookup."""

@@ -19,33 +19,18 @@ import numpy as np
 
 from deconav.errors import DecoNavError
 from deconav.sim import kernels
-from deconav.sim.edges import MAX_EDGES_PER_TILE, EdgeIndex, boundary_edges, tile_index
-from deconav.sim.grid import OccupancyGrid, close_diagonal_gaps
-from deconav.sim.placement import placement
-from deconav.sim.world import MOTIONS, WorldSpec
+from deconav.sim.edges import EdgeIndex
+from deconav.sim.slots import (
+    DISC_SPECS,
+    LIDAR_METHODS,
+    LayoutArrays,
+    SlotStacks,
+    lidar_maps,
+    prepare_layout,
+)
+from deconav.sim.world import WorldSpec
 
-LIDAR_METHODS = ("auto", "edges", "march")
-
-
-def _lidar_maps(
-    framed: OccupancyGrid, range_max: float, method: str = "auto"
-) -> tuple[np.ndarray, EdgeIndex]:
-    """The lidar's view of a framed grid, with corner-only gaps closed: the march steps, and the
-    boundary edges per tile (empty for the march: on ``"auto"`` when the map has too many edges
-    for them to pay)."""
-    if method not in LIDAR_METHODS:
-        raise ValueError(f"lidar method must be one of {LIDAR_METHODS}, got {method!r}")
-    occupied = close_diagonal_gaps(framed.occupied)
-    closed = OccupancyGrid(occupied, framed.resolution, framed.origin)
-    march = kernels.march_field(closed.clearance, framed.resolution)
-    if method == "march":
-        return march, EdgeIndex.empty()
-    edges, axis = boundary_edges(occupied, framed.resolution, framed.origin)
-    x0, x1, y0, y1 = framed.extent
-    index = tile_index(edges, axis, (x0, y0, x1, y1), range_max)
-    if len(edges) == 0 or (method == "auto" and index.mean_per_tile > MAX_EDGES_PER_TILE):
-        index = EdgeIndex.empty()
-    return march, index
+__all__ = ["LIDAR_METHODS", "BatchSim", "scan", "set_sim_threads"]
 
 
 def set_sim_threads(threads: int | None) -> int:
@@ -83,8 +68,7 @@ def _seed_states(seeds: Sequence[int] | np.ndarray) -> np.ndarray:
 # Kernel parameters that are attributes of a BatchSim under the same name.
 _KERNEL_ATTRIBUTES = (
     "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear", "res", "dv_max", "dw_max",
-    "start_cands", "goal_cands", "disc_cands",
-    "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
+    "env_slot", "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
     "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_turn_std", "disc_speed_lo",
     "disc_speed_hi", "disc_appear_lo", "disc_appear_hi",
     "beam_cos", "beam_sin", "ranges", "clearance", "goal_dist", "heading_err",
@@ -92,8 +76,25 @@ _KERNEL_ATTRIBUTES = (
 )  # fmt: skip
 
 
+#: Spec values of an unused disc row (others 0): absent, never appearing.
+_UNUSED_DISC = {"disc_kind": kernels.ABSENT, "disc_wp_count": 1, "disc_appear_lo": -1,
+                "disc_appear_hi": -1}  # fmt: skip
+
+#: What every layout of one batch must share (the kernels take them as scalars).
+_SHARED_RULES = {
+    "robot": ("collision_radius", "v_max", "w_max", "accel_max", "alpha_max"),
+    "lidar": ("beams", "range_min", "range_max", "noise_std", "dropout"),
+    "episode": ("dt", "max_steps", "goal_tolerance", "min_goal_distance", "spawn_clearance"),
+}
+
+
+def _rules(spec, what: str) -> tuple:
+    return tuple(getattr(spec, f) for f in _SHARED_RULES[what])
+
+
 class BatchSim:
-    """``num_envs`` copies of ``world``, each with its own random stream.
+    """``num_envs`` copies of ``world``, each with its own random stream; or, with ``layouts``,
+    environment ``i`` on a world of its own (:meth:`set_layout` replaces it between episodes).
 
     Args:
         world: the scenario's map, robot, lidar, episode rules and moving obstacles.
@@ -102,6 +103,11 @@ class BatchSim:
         lidar_method: ``"edges"`` intersects beams exactly with the map's boundary edges,
             ``"march"`` sphere-traces the grid (within 1/8 cell, rarely a cell corner further);
             ``"auto"`` takes edges unless the map has so many that the march is cheaper.
+        layouts: one world (or its :func:`~deconav.sim.slots.prepare_layout`) per environment,
+            ``num_envs`` of them, all with ``world``'s robot, lidar, episode rules and map
+            resolution; ``world`` then gives only those. None: every environment on ``world``.
+        max_discs: moving discs the batch holds per environment (None: the most of any initial
+            layout); a layout with fewer leaves the rest unused (``kernels.ABSENT``).
     """
 
     def __init__(
@@ -110,24 +116,33 @@ class BatchSim:
         num_envs: int,
         seed: int | None = None,
         lidar_method: str = "auto",
+        layouts: Sequence[WorldSpec | LayoutArrays] | None = None,
+        max_discs: int | None = None,
     ):
         if num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.world = world
         self.num_envs = n = int(num_envs)
-        grid = world.grid
+        self.lidar_method_requested = lidar_method
         robot, lidar, ep = world.robot, world.lidar, world.episode
-        framed = grid.framed()
-        self.clear_field = framed.clearance
-        self.origin = framed.origin
-        self.res = float(grid.resolution)
-        self.march_field, self.edge_index = _lidar_maps(framed, lidar.range_max, lidar_method)
-        self._edge_args = self.edge_index.kernel_args
+        self.res = float(world.grid.resolution)
+        if layouts is None:
+            prepared = [prepare_layout(world, lidar_method)]
+            self.env_slot = np.zeros(n, dtype=np.int64)
+        else:
+            if len(layouts) != n:
+                raise ValueError(f"expected {n} layouts (one per environment), got {len(layouts)}")
+            prepared = [self._prepared(w) for w in layouts]
+            self.env_slot = np.arange(n, dtype=np.int64)
+        self.slots = SlotStacks(prepared[0], len(prepared))
+        for s, lay in enumerate(prepared[1:], start=1):
+            self.slots.write(s, lay)
         self.beam_cos = np.cos(lidar.offsets)
         self.beam_sin = np.sin(lidar.offsets)
-
-        self._prepare_candidates()
-        self._prepare_discs()
+        m = max(lay.num_discs for lay in prepared) if max_discs is None else int(max_discs)
+        self._allocate_discs(m, max(lay.discs["disc_wp"].shape[1] for lay in prepared))
+        for i in range(n):
+            self._write_discs(i, prepared[self.env_slot[i]])
 
         b = lidar.beams
         self.pose = np.zeros((n, 3))
@@ -160,37 +175,119 @@ class BatchSim:
 
     # -- setup ---------------------------------------------------------------------------------
 
-    def _prepare_candidates(self) -> None:
-        """Cells where starts, goals and discs may be placed: the reachable free space
-        (:func:`~deconav.sim.placement.placement`, which refuses impossible worlds)."""
-        p = placement(self.world)
-        self.reachable = p.reachable
-        self.start_cands, self.goal_cands, self.disc_cands = p.start, p.goal, p.disc
+    def _prepared(self, layout: WorldSpec | LayoutArrays) -> LayoutArrays:
+        """``layout`` prepared for a slot, after checking it fits the batch's shared rules."""
+        lay = layout if isinstance(layout, LayoutArrays) else None
+        w = lay.world if lay is not None else layout
+        base = self.world
+        for what in ("robot", "lidar", "episode"):
+            if _rules(getattr(w, what), what) != _rules(getattr(base, what), what):
+                raise ValueError(f"a layout's {what} differs from the batch's: one per batch")
+        if float(w.grid.resolution) != self.res:
+            raise ValueError(
+                f"a layout's map resolution {w.grid.resolution} differs from the batch's {self.res}"
+            )
+        return lay if lay is not None else prepare_layout(w, self.lidar_method_requested)
 
-    def _prepare_discs(self) -> None:
-        specs = [d for d in self.world.discs for _ in range(d.count)]
-        m = len(specs)
+    def _allocate_discs(self, m: int, w: int) -> None:
+        """Per-environment disc specs (unused rows ``ABSENT``) and state for ``m`` discs."""
         n = self.num_envs
-        self.disc_kind = np.array([MOTIONS.index(d.motion) for d in specs], dtype=np.int64)
-        self.disc_radius = np.array([d.radius for d in specs], dtype=np.float64)
-        self.disc_speed_lo = np.array([d.speed[0] for d in specs], dtype=np.float64)
-        self.disc_speed_hi = np.array([d.speed[1] for d in specs], dtype=np.float64)
-        self.disc_turn_std = np.array([d.turn_std for d in specs], dtype=np.float64)
-        self.disc_appear_lo = np.array([d.appear[0] if d.appear else -1 for d in specs], np.int64)
-        self.disc_appear_hi = np.array([d.appear[1] if d.appear else -1 for d in specs], np.int64)
-        w = max((len(d.waypoints) for d in specs), default=1) or 1
-        self.disc_wp = np.zeros((m, w, 2))
-        self.disc_wp_count = np.ones(m, dtype=np.int64)
-        for j, d in enumerate(specs):
-            if d.waypoints:
-                self.disc_wp[j, : len(d.waypoints)] = d.waypoints
-                self.disc_wp_count[j] = len(d.waypoints)
+        self.disc_kind = np.full((n, m), kernels.ABSENT, dtype=np.int64)
+        self.disc_radius = np.zeros((n, m))
+        self.disc_speed_lo = np.zeros((n, m))
+        self.disc_speed_hi = np.zeros((n, m))
+        self.disc_turn_std = np.zeros((n, m))
+        self.disc_appear_lo = np.full((n, m), -1, dtype=np.int64)
+        self.disc_appear_hi = np.full((n, m), -1, dtype=np.int64)
+        self.disc_wp = np.zeros((n, m, max(w, 1), 2))
+        self.disc_wp_count = np.ones((n, m), dtype=np.int64)
         self.disc_pos = np.zeros((n, m, 2))
         self.disc_vel = np.zeros((n, m, 2))
         self.disc_speed = np.zeros((n, m))
         self.disc_wp_idx = np.zeros((n, m), dtype=np.int64)
         self.disc_active = np.zeros((n, m), dtype=bool)
         self.disc_appear = np.full((n, m), -1, dtype=np.int64)
+
+    def _write_discs(self, i: int, layout: LayoutArrays) -> None:
+        """Environment ``i``'s disc specs from ``layout`` (the rest of its rows unused)."""
+        k, m = layout.num_discs, self.disc_kind.shape[1]
+        if k > m:
+            raise ValueError(f"a layout has {k} moving discs; this batch holds {m} (max_discs)")
+        wp = layout.discs["disc_wp"]
+        if wp.shape[1] > self.disc_wp.shape[2]:  # longer routes: more waypoint room for all
+            grown = np.zeros((*self.disc_wp.shape[:2], wp.shape[1], 2))
+            grown[:, :, : self.disc_wp.shape[2]] = self.disc_wp
+            self.disc_wp = grown
+        for name in DISC_SPECS:
+            row, value = getattr(self, name)[i], layout.discs[name]
+            row[k:] = _UNUSED_DISC.get(name, 0)
+            if name == "disc_wp":
+                row[:k] = 0.0
+                row[:k, : value.shape[1]] = value
+            else:
+                row[:k] = value
+
+    def set_layout(self, i: int, layout: WorldSpec | LayoutArrays) -> None:
+        """Put environment ``i`` on ``layout`` from its next :meth:`reset` on (call that next:
+        stepping before it continues the episode on the new map). Only for a batch built with
+        ``layouts``; the other environments are untouched."""
+        if self.slots.num_slots != self.num_envs:
+            raise DecoNavError("this simulator shares one map: build it with layouts= to set one")
+        lay = self._prepared(layout)
+        self._write_discs(i, lay)
+        if self.slots.write(int(self.env_slot[i]), lay):
+            self.__dict__.pop("_kernel_arg_tuples", None)
+
+    def layout(self, i: int = 0) -> LayoutArrays:
+        """The static arrays environment ``i`` steps on (its world: ``.world``)."""
+        return self.slots.layouts[int(self.env_slot[i])]
+
+    def _single(self) -> LayoutArrays:
+        if self.slots.num_slots != 1:
+            raise DecoNavError(
+                "this simulator holds one map per environment: use sim.layout(i) for one"
+            )
+        return self.slots.layouts[0]
+
+    @property
+    def clear_field(self) -> np.ndarray:
+        """Clearance field of the framed map (a single-map batch)."""
+        return self._single().clear
+
+    @property
+    def march_field(self) -> np.ndarray:
+        return self._single().march
+
+    @property
+    def edge_index(self) -> EdgeIndex:
+        return self._single().edges
+
+    @property
+    def origin(self) -> np.ndarray:
+        """``(x, y)`` of the framed map's corner (a single-map batch)."""
+        return self._single().origin
+
+    @property
+    def reachable(self) -> np.ndarray:
+        return self._single().reachable
+
+    def _cands(self, kind: int) -> np.ndarray:
+        lay = self._single()
+        lo, hi = lay.cand_range[kind]
+        return lay.cands[lo:hi]
+
+    @property
+    def start_cands(self) -> np.ndarray:
+        """Cell centres where episodes may start (a single-map batch)."""
+        return self._cands(0)
+
+    @property
+    def goal_cands(self) -> np.ndarray:
+        return self._cands(1)
+
+    @property
+    def disc_cands(self) -> np.ndarray:
+        return self._cands(2)
 
     # -- API -----------------------------------------------------------------------------------
 
@@ -256,11 +353,11 @@ class BatchSim:
         """Every value the step and reset kernels read, under its parameter name."""
         r, lid, ep = self.world.robot, self.world.lidar, self.world.episode
         values = {name: getattr(self, name) for name in _KERNEL_ATTRIBUTES}
-        tile_edges, tile_split, tile_start, tile_geom = self._edge_args
+        sl = self.slots
         values.update(
-            clear=self.clear_field, march=self.march_field, tile_edges=tile_edges,
-            tile_split=tile_split, tile_start=tile_start, tile_geom=tile_geom,
-            ox=self.origin[0], oy=self.origin[1], inv_res=1.0 / self.res,
+            clear=sl.clear, march=sl.march, tile_edges=sl.tile_edges, tile_split=sl.tile_split,
+            tile_start=sl.tile_start, tile_geom=sl.tile_geom, origin=sl.origin, cands=sl.cands,
+            cand_range=sl.cand_range, inv_res=1.0 / self.res,
             v_max=r.v_max, w_max=r.w_max, collision_radius=r.collision_radius, dt=ep.dt,
             goal_tol=ep.goal_tolerance, max_steps=ep.max_steps,
             min_goal_dist=ep.min_goal_distance, spawn_clearance=ep.spawn_clearance,
@@ -269,20 +366,22 @@ class BatchSim:
         )  # fmt: skip
         return values
 
-    def static_clearance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Distance (m) from world points ``(x, y)`` (arrays of one shape) to the static map's
-        nearest obstacle, read from the field the collision check reads (so a point clear here
-        is clear to the simulator)."""
+    def static_clearance(self, x: np.ndarray, y: np.ndarray, env: int = 0) -> np.ndarray:
+        """Distance (m) from world points ``(x, y)`` (arrays of one shape) to the nearest
+        obstacle of environment ``env``'s static map, read from the field the collision check
+        reads (so a point clear here is clear to the simulator)."""
         xs = np.ascontiguousarray(x, dtype=np.float64)
         ys = np.ascontiguousarray(y, dtype=np.float64)
-        ox, oy = self.origin
-        d = kernels.clearance_many(self.clear_field, ox, oy, 1.0 / self.res, xs.ravel(), ys.ravel())
+        lay = self.layout(env)
+        ox, oy = lay.origin
+        d = kernels.clearance_many(lay.clear, ox, oy, 1.0 / self.res, xs.ravel(), ys.ravel())
         return d.reshape(xs.shape)
 
     @property
     def lidar_method(self) -> str:
-        """``"edges"`` (exact tests against the map's boundary edges) or ``"march"`` (grid)."""
-        return "edges" if len(self.edge_index.edges) else "march"
+        """``"edges"`` (exact tests against the map's boundary edges) or ``"march"`` (grid), of
+        environment 0's map."""
+        return "edges" if len(self.layout(0).edges.edges) else "march"
 
     def scan(
         self,
@@ -291,6 +390,7 @@ class BatchSim:
         theta: np.ndarray,
         discs: np.ndarray | None = None,
         beam_offsets: np.ndarray | None = None,
+        env: int = 0,
     ) -> np.ndarray:
         """Noise-free ranges from arbitrary poses (no range_min clip, misses give range_max).
 
@@ -298,10 +398,12 @@ class BatchSim:
             x, y, theta: pose arrays of equal length.
             discs: optional ``(M, 3)`` array of ``(x, y, radius)`` fixed discs to include.
             beam_offsets: beam angles relative to theta; defaults to the scenario's lidar.
+            env: whose static map (a batch with a layout per environment).
         """
         offsets = self.world.lidar.offsets if beam_offsets is None else beam_offsets
+        lay = self.layout(env)
         return _scan(
-            self.origin, self.res, self.march_field, self.edge_index, self.world.lidar.range_max,
+            lay.origin, self.res, lay.march, lay.edges, self.world.lidar.range_max,
             offsets, x, y, theta, discs,
         )  # fmt: skip
 
@@ -318,7 +420,7 @@ def scan(
     """Noise-free lidar ranges of ``world`` from arbitrary poses; see :meth:`BatchSim.scan`
     (and :class:`BatchSim` for ``lidar_method``)."""
     grid = world.grid.framed()
-    march, e = _lidar_maps(grid, world.lidar.range_max, lidar_method)
+    march, e = lidar_maps(grid, world.lidar.range_max, lidar_method)
     offsets = world.lidar.offsets if beam_offsets is None else beam_offsets
     return _scan(
         grid.origin, float(grid.resolution), march, e, world.lidar.range_max, offsets,

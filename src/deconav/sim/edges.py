@@ -111,7 +111,7 @@ class EdgeIndex:
             np.zeros(0, np.int64),
             np.zeros(2, np.int64),
             np.zeros(0, np.int64),
-            np.array([0.0, 0.0, 1.0, 1.0, 1.0]),
+            np.array([0.0, 0.0, 1.0, 0.0, 0.0]),  # no tile columns: the cast marches
             np.zeros(1, np.int64),
             np.zeros((4, 0)),
         )

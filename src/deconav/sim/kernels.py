@@ -26,8 +26,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# Disc motion kinds (DiscSpec.motion).
+# Disc motion kinds (DiscSpec.motion); ABSENT: an unused disc row of a layout with fewer discs
+# than the batch holds (never active).
 BOUNCE, PATROL, WANDER = 0, 1, 2
+ABSENT = -1
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -313,7 +315,7 @@ def _cast_map(
     for b in range(beam_cos.shape[0]):
         bc[b] = ct * beam_cos[b] - st * beam_sin[b]
         bs[b] = st * beam_cos[b] + ct * beam_sin[b]
-    if tile_edges.shape[1] == 0:
+    if tile_geom[3] == 0.0:  # no edge index: march the grid
         _cast_static(march, ox, oy, res, inv_res, x, y, bc, bs, rmax, t, w[3], act)
         return
     if _cell_clearance(march, ox, oy, inv_res, x, y) <= 0.0:
@@ -423,7 +425,7 @@ def _sense(
     cl = clearance_at(clear, ox, oy, inv_res, x, y)
     for m in range(n_disc):
         if disc_active[i, m]:
-            dx, dy, r = x - disc_pos[i, m, 0], y - disc_pos[i, m, 1], disc_radius[m]
+            dx, dy, r = x - disc_pos[i, m, 0], y - disc_pos[i, m, 1], disc_radius[i, m]
             if dx * dx + dy * dy > (cl + r) * (cl + r) * (1.0 + 1e-9):
                 continue  # farther than the walls: hypot - r >= cl (the margin covers rounding)
             dd = math.hypot(dx, dy) - r
@@ -444,7 +446,7 @@ def _sense(
     t = work[slot, 2]
     for m in range(n_disc):
         if disc_active[i, m]:
-            cx, cy, r = disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[m]
+            cx, cy, r = disc_pos[i, m, 0], disc_pos[i, m, 1], disc_radius[i, m]
             if windowed:
                 _cast_disc_window(x, y, th, bc, bs, cx, cy, r, range_max, t)
             else:
@@ -556,7 +558,7 @@ def unicycle_step(x, y, th, v, w, cmd_v, cmd_w, dt, v_max, w_max, dv_max, dw_max
 @njit(cache=True, fastmath=_FAST)
 def _step_envs(
     lo, hi, cmd, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
+    env_slot, clear, march, tile_edges, tile_split, tile_start, tile_geom, origin, res, inv_res,
     v_max, w_max, dv_max, dw_max, dt, collision_radius, goal_tol, max_steps,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_turn_std,
@@ -566,9 +568,14 @@ def _step_envs(
     """Advance environments ``lo..hi-1`` by one control period and sense their new state.
 
     ``cmd[i] = (v, w)`` in m/s and rad/s, already validated; it is clipped to the limits here.
+    The static map of environment ``i`` is slot ``env_slot[i]`` of the stacks ``clear``,
+    ``march``, ``tile_*`` and ``origin`` (one slot for a single-map batch); the disc specs
+    (``disc_kind`` ... ``disc_wp_count``) are per environment, ``[i, m]``.
     """
     for i in range(lo, hi):
         n_disc = disc_pos.shape[1]
+        s = env_slot[i]
+        clear_s, ox, oy = clear[s], origin[s, 0], origin[s, 1]
         x, y, th2, v, w = unicycle_step(
             pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1], cmd[i, 0], cmd[i, 1],
             dt, v_max, w_max, dv_max, dw_max,
@@ -583,7 +590,7 @@ def _step_envs(
 
         # Moving and appearing obstacles.
         for m in range(n_disc):
-            r = disc_radius[m]
+            r = disc_radius[i, m]
             if not disc_active[i, m]:
                 if disc_appear[i, m] >= 0 and steps[i] >= disc_appear[i, m]:
                     # Material is not dropped onto the robot: wait until it has moved away.
@@ -593,17 +600,20 @@ def _step_envs(
                     ):
                         disc_active[i, m] = True
                 continue
-            kind = disc_kind[m]
+            kind = disc_kind[i, m]
             if kind == PATROL:
                 k = disc_wp_idx[i, m]
-                tx = disc_wp[m, k, 0] - disc_pos[i, m, 0]
-                ty = disc_wp[m, k, 1] - disc_pos[i, m, 1]
+                tx = disc_wp[i, m, k, 0] - disc_pos[i, m, 0]
+                ty = disc_wp[i, m, k, 1] - disc_pos[i, m, 1]
                 dist = math.hypot(tx, ty)
                 hop = disc_speed[i, m] * dt
                 if dist <= hop:
-                    disc_pos[i, m, 0] = disc_wp[m, k, 0]
-                    disc_pos[i, m, 1] = disc_wp[m, k, 1]
-                    disc_wp_idx[i, m] = (k + 1) % disc_wp_count[m]
+                    disc_pos[i, m, 0] = disc_wp[i, m, k, 0]
+                    disc_pos[i, m, 1] = disc_wp[i, m, k, 1]
+                    disc_wp_idx[i, m] = (k + 1) % disc_wp_count[i, m]
+                    if dist == 0.0:  # a repeated waypoint: pausing there (a worker at work)
+                        disc_vel[i, m, 0] = 0.0
+                        disc_vel[i, m, 1] = 0.0
                 elif dist > 0.0:
                     disc_pos[i, m, 0] += tx / dist * hop
                     disc_pos[i, m, 1] += ty / dist * hop
@@ -613,15 +623,16 @@ def _step_envs(
                 if kind == WANDER:
                     vx = disc_vel[i, m, 0]
                     vy = disc_vel[i, m, 1]
-                    ang = math.atan2(vy, vx) + disc_turn_std[m] * math.sqrt(dt) * _normal(rng, i)
+                    turn = disc_turn_std[i, m] * math.sqrt(dt) * _normal(rng, i)
+                    ang = math.atan2(vy, vx) + turn
                     sp = disc_speed[i, m]
                     disc_vel[i, m, 0] = sp * math.cos(ang)
                     disc_vel[i, m, 1] = sp * math.sin(ang)
-                bounce(i, m, clear, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
+                bounce(i, m, clear_s, ox, oy, res, inv_res, disc_pos, disc_vel, r, dt)
 
         _sense(
-            i, lo, pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
-            ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            i, lo, pose, goal, clear_s, march[s], tile_edges[s], tile_split[s], tile_start[s],
+            tile_geom[s], ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
         )  # fmt: skip
@@ -637,8 +648,8 @@ def _step_envs(
 #: list against the signature: two arrays of one type swapped would compile silently).
 STEP_ARGS = (
     "cmd", "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear",
-    "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "ox", "oy", "res",
-    "inv_res", "v_max", "w_max", "dv_max", "dw_max", "dt", "collision_radius", "goal_tol",
+    "env_slot", "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "origin",
+    "res", "inv_res", "v_max", "w_max", "dv_max", "dw_max", "dt", "collision_radius", "goal_tol",
     "max_steps",
     "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
     "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_turn_std",
@@ -686,8 +697,8 @@ def step_kernel_serial(chunks, *args):
 @njit(cache=True)
 def _reset_envs(
     rows, lo, hi, pose, vel, goal, steps, rng, path_len, min_clear,
-    clear, march, tile_edges, tile_split, tile_start, tile_geom, ox, oy, res, inv_res,
-    start_cands, goal_cands, disc_cands, min_goal_dist, spawn_clearance, goal_tol,
+    env_slot, clear, march, tile_edges, tile_split, tile_start, tile_geom, origin, res, inv_res,
+    cands, cand_range, min_goal_dist, spawn_clearance, goal_tol,
     collision_radius,
     disc_pos, disc_vel, disc_wp_idx, disc_active, disc_appear, disc_speed,
     disc_kind, disc_radius, disc_wp, disc_wp_count, disc_speed_lo, disc_speed_hi,
@@ -699,21 +710,37 @@ def _reset_envs(
 
     Order: moving obstacles first, then a start clear of them, then a goal at least
     ``min_goal_dist`` away. Start and goal cells come from the reachable free space (the
-    candidates were prepared by :class:`BatchSim`), so every episode can be solved.
+    candidates were prepared by :class:`BatchSim`: rows ``cand_range[slot, kind]`` of
+    ``cands[slot]``, kinds start, goal, disc), so every episode can be solved. A disc of kind
+    ``ABSENT`` stays inactive and draws no random numbers.
+    The static map of environment ``i`` is slot ``env_slot[i]`` of the stacks ``clear``,
+    ``march``, ``tile_*`` and ``origin`` (one slot for a single-map batch); the disc specs
+    (``disc_kind`` ... ``disc_wp_count``) are per environment, ``[i, m]``.
     """
     for k in range(lo, hi):
         i = rows[k]
         n_disc = disc_pos.shape[1]
+        s = env_slot[i]
+        clear_s, ox, oy = clear[s], origin[s, 0], origin[s, 1]
+        start_cands = cands[s, cand_range[s, 0, 0] : cand_range[s, 0, 1]]
+        goal_cands = cands[s, cand_range[s, 1, 0] : cand_range[s, 1, 1]]
+        disc_cands = cands[s, cand_range[s, 2, 0] : cand_range[s, 2, 1]]
         for m in range(n_disc):
-            r = disc_radius[m]
-            sp = disc_speed_lo[m] + (disc_speed_hi[m] - disc_speed_lo[m]) * _uniform(rng, i)
+            if disc_kind[i, m] == ABSENT:
+                disc_active[i, m] = False
+                disc_appear[i, m] = -1
+                continue
+            r = disc_radius[i, m]
+            lo_v, hi_v = disc_speed_lo[i, m], disc_speed_hi[i, m]
+            sp = lo_v + (hi_v - lo_v) * _uniform(rng, i)
             disc_speed[i, m] = sp
-            if disc_kind[m] == PATROL:
-                k = int(_uniform(rng, i) * disc_wp_count[m]) % disc_wp_count[m]
-                k2 = (k + 1) % disc_wp_count[m]
+            if disc_kind[i, m] == PATROL:
+                wp, n_wp = disc_wp[i, m], disc_wp_count[i, m]
+                k = int(_uniform(rng, i) * n_wp) % n_wp
+                k2 = (k + 1) % n_wp
                 f = _uniform(rng, i)
-                disc_pos[i, m, 0] = disc_wp[m, k, 0] + f * (disc_wp[m, k2, 0] - disc_wp[m, k, 0])
-                disc_pos[i, m, 1] = disc_wp[m, k, 1] + f * (disc_wp[m, k2, 1] - disc_wp[m, k, 1])
+                disc_pos[i, m, 0] = wp[k, 0] + f * (wp[k2, 0] - wp[k, 0])
+                disc_pos[i, m, 1] = wp[k, 1] + f * (wp[k2, 1] - wp[k, 1])
                 disc_wp_idx[i, m] = k2
                 disc_vel[i, m, 0] = 0.0
                 disc_vel[i, m, 1] = 0.0
@@ -721,16 +748,16 @@ def _reset_envs(
                 px, py = disc_cands[0, 0], disc_cands[0, 1]
                 for _ in range(100):
                     px, py = _sample_point(disc_cands, rng, i, res)
-                    if clearance_at(clear, ox, oy, inv_res, px, py) >= r:
+                    if clearance_at(clear_s, ox, oy, inv_res, px, py) >= r:
                         break
                 disc_pos[i, m, 0] = px
                 disc_pos[i, m, 1] = py
                 ang = _TWO_PI * _uniform(rng, i)
                 disc_vel[i, m, 0] = sp * math.cos(ang)
                 disc_vel[i, m, 1] = sp * math.sin(ang)
-            if disc_appear_lo[m] >= 0:
-                span = disc_appear_hi[m] - disc_appear_lo[m] + 1
-                disc_appear[i, m] = disc_appear_lo[m] + int(_uniform(rng, i) * span)
+            if disc_appear_lo[i, m] >= 0:
+                span = disc_appear_hi[i, m] - disc_appear_lo[i, m] + 1
+                disc_appear[i, m] = disc_appear_lo[i, m] + int(_uniform(rng, i) * span)
                 disc_active[i, m] = False
             else:
                 disc_appear[i, m] = -1
@@ -740,11 +767,11 @@ def _reset_envs(
         sx, sy = _sample_point(start_cands, rng, i, res)  # also defines sx, sy for numba
         for _ in range(1000):
             sx, sy = _sample_point(start_cands, rng, i, res)
-            ok = clearance_at(clear, ox, oy, inv_res, sx, sy) >= spawn_clearance
+            ok = clearance_at(clear_s, ox, oy, inv_res, sx, sy) >= spawn_clearance
             for m in range(n_disc):
                 if disc_active[i, m]:
                     gap = math.hypot(sx - disc_pos[i, m, 0], sy - disc_pos[i, m, 1])
-                    if gap < disc_radius[m] + spawn_clearance + 0.2:
+                    if gap < disc_radius[i, m] + spawn_clearance + 0.2:
                         ok = False
             if ok:
                 break
@@ -752,7 +779,7 @@ def _reset_envs(
         best = -1.0
         for _ in range(1000):
             cx, cy = _sample_point(goal_cands, rng, i, res)
-            if clearance_at(clear, ox, oy, inv_res, cx, cy) < spawn_clearance:
+            if clearance_at(clear_s, ox, oy, inv_res, cx, cy) < spawn_clearance:
                 continue
             dd = math.hypot(cx - sx, cy - sy)
             if dd > best:
@@ -769,20 +796,25 @@ def _reset_envs(
         vel[i, 1] = 0.0
         steps[i] = 0
         path_len[i] = 0.0
-        # Appearing material never lands on the goal (the episode must stay solvable).
+        # Appearing material never lands on the goal (the episode must stay solvable): material
+        # dropped at a spot of its own (a patrol disc) is not dropped this episode, as another
+        # cell could be a door; other appearing discs move to another free cell.
         for m in range(n_disc):
             if disc_appear[i, m] >= 0:
                 for _ in range(100):
                     gap = math.hypot(gx - disc_pos[i, m, 0], gy - disc_pos[i, m, 1])
-                    if gap > disc_radius[m] + goal_tol + collision_radius + 0.1:
+                    if gap > disc_radius[i, m] + goal_tol + collision_radius + 0.1:
+                        break
+                    if disc_kind[i, m] == PATROL:
+                        disc_appear[i, m] = -1
                         break
                     px, py = _sample_point(disc_cands, rng, i, res)
                     disc_pos[i, m, 0] = px
                     disc_pos[i, m, 1] = py
 
         _sense(
-            i, rows[lo], pose, goal, clear, march, tile_edges, tile_split, tile_start, tile_geom,
-            ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
+            i, rows[lo], pose, goal, clear_s, march[s], tile_edges[s], tile_split[s],
+            tile_start[s], tile_geom[s], ox, oy, res, inv_res, disc_pos, disc_active, disc_radius,
             beam_cos, beam_sin, range_min, range_max, noise_std, dropout, rng, work, act,
             ranges, clearance, goal_dist, heading_err,
         )  # fmt: skip
@@ -795,8 +827,8 @@ def _reset_envs(
 #: The parameters of :func:`_reset_envs` after ``rows, lo, hi``, in order (see ``STEP_ARGS``).
 RESET_ARGS = (
     "pose", "vel", "goal", "steps", "rng", "path_len", "min_clear",
-    "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "ox", "oy", "res",
-    "inv_res", "start_cands", "goal_cands", "disc_cands", "min_goal_dist", "spawn_clearance",
+    "env_slot", "clear", "march", "tile_edges", "tile_split", "tile_start", "tile_geom", "origin",
+    "res", "inv_res", "cands", "cand_range", "min_goal_dist", "spawn_clearance",
     "goal_tol", "collision_radius",
     "disc_pos", "disc_vel", "disc_wp_idx", "disc_active", "disc_appear", "disc_speed",
     "disc_kind", "disc_radius", "disc_wp", "disc_wp_count", "disc_speed_lo", "disc_speed_hi",
