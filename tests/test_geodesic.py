@@ -140,10 +140,10 @@ def test_path_hint_points_along_the_shortest_path():
     s = core.sim
     s.pose[0] = (-1.5, 0.0, 0.0)  # the corridor y = 0 between the blocks is free
     s.goal[0] = (1.5, 0.0)
-    core.geodesic_maps[0] = core.geodesic.compute(1.5, 0.0)
+    core.hint_fields.compute(0, 1.5, 0.0)
     assert core.path_heading([0])[0] == pytest.approx(0.0, abs=0.05)
     s.pose[0] = (-0.8, 0.25, math.pi / 2)  # just below the block at (-0.8, 0.8), facing it
     s.goal[0] = (-0.8, 1.5)
-    core.geodesic_maps[0] = core.geodesic.compute(-0.8, 1.5)
+    core.hint_fields.compute(0, -0.8, 1.5)
     hint = core.path_heading([0])[0]
     assert abs(hint) > 0.5  # straight ahead is blocked: go round to one side

@@ -229,8 +229,7 @@ def test_clutter_on_a_users_plan():
     assert any(d.motion == "patrol" and d.speed[1] > 0 for d in e.world.discs)
 
 
-def test_env_draws_the_seeds_layout_and_core_refuses_a_site():
-    from deconav.envs.core import NavCore
+def test_env_draws_the_seeds_layout():
     from deconav.envs.nav_env import DecoNavEnv
 
     env = DecoNavEnv("site-static")
@@ -242,8 +241,6 @@ def test_env_draws_the_seeds_layout_and_core_refuses_a_site():
     assert layout_of(env.scenario, HELD_OUT_SEED + 1).grid.occupied.tobytes() == g1.tobytes()
     env.reset()  # no seed: a training seed
     assert env.layout_seed < HELD_OUT_SEED
-    with pytest.raises(DecoNavError, match="per episode"):
-        NavCore("site-static", 2)
 
 
 def test_training_seeds_stay_below_the_held_out_range():

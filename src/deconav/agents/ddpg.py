@@ -128,6 +128,7 @@ def train(
     with run:
         envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+        envs.core.seed_layouts(cfg.seed)  # a site scenario: the run's floors
         model = sb3_model(SB3VecEnv(envs, reward_scale=cfg.reward_scale), cfg)
         book = Bookkeeping(run, model, envs, stop_at)
         if run.state is not None:

@@ -79,6 +79,7 @@ def train(
     with run, CriticThread(cfg.update_threads) as critic:
         envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
+        envs.core.seed_layouts(cfg.seed)  # a site scenario: the run's floors
         learner = Learner(envs, cfg)
         buf = Rollout.allocate(cfg.n_steps, cfg.num_envs, learner.obs_dim, learner.discrete)
         recent: collections.deque = collections.deque(maxlen=100)  # (return, outcome)

@@ -33,6 +33,7 @@ from deconav.agents.settings import read_yaml
 from deconav.envs.core import COLLISION, SUCCESS, TIMEOUT
 from deconav.envs.episodes import EpisodeBatch, optimal_lengths
 from deconav.envs.scenario import Scenario, load_scenario
+from deconav.envs.sites import check_training_seeds
 from deconav.errors import DecoNavError
 from deconav.sim import set_sim_threads
 
@@ -141,6 +142,8 @@ class Run:
         self.wall_offset = float(saved.get("wall_time", 0.0))
         self.best_eval = float(saved.get("best_eval", -1.0))
         self.eval_seeds = range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes)
+        if self.scenario.site is not None:  # floors from HELD_OUT_SEED up are for testing only
+            check_training_seeds(cfg.eval_seed, cfg.eval_episodes, "eval_seed")
         self._eval_optimal: np.ndarray | None = None  # L* of the (always the same) eval episodes
         self._stop = StopSignal()
         self.log: RunLog | None = None

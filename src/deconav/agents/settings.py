@@ -23,7 +23,7 @@ from deconav.errors import ConfigError
 ACTIVATIONS = ("tanh", "relu", "elu")
 
 #: Fields that accept null besides those whose default is None.
-_OPTIONAL = ("beams", "target_kl")
+_OPTIONAL = ("beams", "target_kl", "goal_scale")
 
 
 @dataclass

@@ -39,15 +39,32 @@ def sim_stepper(
     num_envs: int = 1024,
     seed: int = 0,
     lidar_method: str = "auto",
+    layouts: int | None = None,
 ) -> Callable[[int], None]:
     """``run(k)``: ``k`` steps of a fresh :class:`BatchSim` under random but fixed commands,
     finished episodes reset as in training (the loop :func:`sim_rate` times).
 
+    ``layouts`` (a site scenario): the floors of seeds ``0 .. layouts - 1``, environment ``i`` on
+    floor ``i % layouts`` (1: floor 0 in every environment, a single-map batch).
+
     The simulator takes the thread count in force when this is called (see
     :func:`deconav.sim.set_sim_threads`)."""
     sc = load_scenario(scenario)
-    world = dataclasses.replace(sc.world, lidar=dataclasses.replace(sc.world.lidar, beams=beams))
-    sim = BatchSim(world, num_envs, seed=seed, lidar_method=lidar_method)
+    lidar = dataclasses.replace(sc.world.lidar, beams=beams)
+    world = dataclasses.replace(sc.world, lidar=lidar)
+    if layouts is None:
+        sim = BatchSim(world, num_envs, seed=seed, lidar_method=lidar_method)
+    else:
+        from deconav.envs.sites import episode_scenario
+
+        floors = [
+            dataclasses.replace(episode_scenario(sc, s).world, lidar=lidar) for s in range(layouts)
+        ]
+        if layouts == 1:
+            sim = BatchSim(floors[0], num_envs, seed=seed, lidar_method=lidar_method)
+        else:
+            each = [floors[i % layouts] for i in range(num_envs)]
+            sim = BatchSim(world, num_envs, seed, lidar_method, layouts=each)
     sim.reset()
     rng = np.random.default_rng(seed)
     cmds = [
@@ -72,9 +89,11 @@ def sim_rate(
     repeats: int = 3,
     seed: int = 0,
     lidar_method: str = "auto",
+    layouts: int | None = None,
 ) -> float:
-    """Env-steps/s of :class:`BatchSim` alone (kinematics, discs, collision, lidar, resets)."""
-    run = sim_stepper(scenario, beams, num_envs, seed, lidar_method)
+    """Env-steps/s of :class:`BatchSim` alone (kinematics, discs, collision, lidar, resets);
+    ``layouts``: see :func:`sim_stepper`."""
+    run = sim_stepper(scenario, beams, num_envs, seed, lidar_method, layouts)
     iters = max(10, min_steps // num_envs)
     run(iters)  # warm-up (compilation is cached on disk, but caches and threads need a start)
     return _median_rate(lambda: run(iters), iters * num_envs, repeats)
@@ -227,6 +246,7 @@ def run_sim_bench(quick: bool = False, peer: bool = True, busy: bool = True) -> 
              "ratio": edges["steps_per_s"] / march}
         )  # fmt: skip
     results["floor20_b24_n256"] = sim_rate("floor20-static", 24, 256, steps, repeats)
+    results["site_layouts_b24_n256"] = site_layout_rates(quick, steps, repeats)
     results["vector_env_b24_n64"] = vector_env_rate("env2-dynamic", 64, steps, repeats)
     results["first_call_s"] = first_call_seconds(1 if quick else 3)
     if busy:
@@ -234,6 +254,18 @@ def run_sim_bench(quick: bool = False, peer: bool = True, busy: bool = True) -> 
     if peer:
         results["peer"] = _peer(results, quick)
     return results
+
+
+def site_layout_rates(quick: bool, steps: int, repeats: int) -> dict[str, Any]:
+    """site-static at B=24, N=256: every environment on a floor of its own (issue 23's bar:
+    256 layouts) beside all on one floor, alternated in one run (``quick``: 32 floors)."""
+    many = 32 if quick else 256
+    rates: dict[str, list[float]] = {"layouts": [], "one_layout": []}
+    for _ in range(repeats):
+        for key, k in (("layouts", many), ("one_layout", 1)):
+            rates[key].append(sim_rate("site-static", 24, 256, steps, 1, layouts=k))
+    out = {key: statistics.median(v) for key, v in rates.items()}
+    return {"num_layouts": many, **out, "ratio": out["layouts"] / out["one_layout"]}
 
 
 def cpu_model() -> str:
@@ -300,6 +332,10 @@ def format_table(results: dict[str, Any]) -> str:
         "",
         f"floor20-static (20 m x 20 m map_server), B=24, N=256: "
         f"{results['floor20_b24_n256']:,.0f} steps/s",
+        f"site-static, B=24, N=256, {results['site_layouts_b24_n256']['num_layouts']} floors: "
+        f"{results['site_layouts_b24_n256']['layouts']:,.0f} steps/s (one floor in every env: "
+        f"{results['site_layouts_b24_n256']['one_layout']:,.0f}, ratio "
+        f"{results['site_layouts_b24_n256']['ratio']:.2f})",
         f"Gymnasium vector API, env2-dynamic, B=24, N=64:       "
         f"{results['vector_env_b24_n64']:,.0f} steps/s",
         f"first call in a new process (cache warm):             {results['first_call_s']:.2f} s",

@@ -6,7 +6,6 @@ Shared by the single :class:`~deconav.envs.nav_env.DecoNavEnv` and the batched
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from deconav.envs.layouts import SiteFloor, SiteLayouts, max_discs, with_beams
 from deconav.envs.lookahead import ACTION_SURVIVAL_ARGS, action_survival
 from deconav.envs.observe import (
     COLLISION,
@@ -30,7 +30,7 @@ from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim import BatchSim
-from deconav.sim.geodesic import GeodesicField
+from deconav.sim.geodesic import GeodesicBank, GeodesicField
 from deconav.sim.kernels import kernel_args, wrap_angle
 
 __all__ = [
@@ -69,6 +69,11 @@ def env_config(
 class NavCore:
     """N navigation tasks on one scenario: the parts of an env that are not Gymnasium plumbing.
 
+    On a site scenario (a floor per episode seed) every environment drives a floor of its own
+    (:mod:`deconav.envs.layouts`): ``layout_seeds`` gives each environment the floor of that
+    seed (evaluation: one episode each); without it the run's seed starts a stream of training
+    floors, each driven for ``layout_episodes`` episodes.
+
     The observation of one environment is laid out by :attr:`layout`, an
     :class:`~deconav.envs.options.ObservationLayout` of the options: ``frame_stack`` frames,
     oldest first, each ``[lidar (B), goal distance, heading error, v, w, previous v, previous
@@ -85,22 +90,26 @@ class NavCore:
         num_envs: int,
         seed: int | None = None,
         reward: Any = None,
+        layout_seeds: Any = None,
         **options: Any,
     ):
-        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-        if self.scenario.site is not None:
-            raise DecoNavError(
-                f"{self.scenario.name}: draws its layout per episode seed; run one episode's "
-                "layout (deconav.envs.sites.episode_scenario) or DecoNavEnv, which draws one "
-                "at each reset (one batch of many layouts: docs/sites.md)"
-            )
-        self.config = cfg = env_config(self.scenario, options, reward)
-        world = self.scenario.world
-        if cfg.beams is not None:
-            world = _with_beams(world, cfg.beams)
-        self.world = world
-        self.sim = BatchSim(world, num_envs, seed)
+        self.scenario = sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.config = cfg = env_config(sc, options, reward)
+        self.world = world = with_beams(sc.world, cfg.beams)
         self.num_envs = num_envs
+        self.site_layouts = None
+        if sc.site is not None:
+            run_seed = seed if seed is None or np.isscalar(seed) else None
+            seeds = None if layout_seeds is None else [int(s) for s in layout_seeds]
+            self.site_layouts = SiteLayouts(
+                sc, num_envs, run_seed, seeds, cfg.layout_episodes, cfg.beams
+            )
+            layouts = [f.arrays for f in self.site_layouts.floors]
+            self.sim = BatchSim(world, num_envs, seed, layouts=layouts, max_discs=max_discs(sc))
+        elif layout_seeds is not None:
+            raise DecoNavError(f"{sc.name}: layout_seeds is for site scenarios (docs/sites.md)")
+        else:
+            self.sim = BatchSim(world, num_envs, seed)
         robot = world.robot
         self.v_max, self.w_max = robot.v_max, robot.w_max
         self.layout = layout = ObservationLayout(cfg, world.lidar.beams)
@@ -111,13 +120,14 @@ class NavCore:
         self.lookahead_values = layout.parts["action_lookahead"].size
         self.frame_dim = layout.frame_dim
         # Velocities in the tracks are divided by this: the fastest disc, at least v_max.
-        speeds = [d.speed[1] for d in world.discs]
-        self.track_speed = max([robot.v_max, *speeds])
+        self.track_speed = max([robot.v_max, *_disc_speeds(sc)])
         self.obs_dim = layout.obs_dim
-        x0, x1, y0, y1 = world.grid.extent
-        self.goal_scale = math.hypot(x1 - x0, y1 - y0)
-        self.map_centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
-        self.map_half_size = np.array([(x1 - x0) / 2, (y1 - y0) / 2])
+        self.goal_scale = cfg.goal_scale if cfg.goal_scale is not None else _diagonal(sc)
+        # The map pose's frame, per environment (each its own floor on a site scenario).
+        self.map_centre = np.zeros((num_envs, 2))
+        self.map_half_size = np.zeros((num_envs, 2))
+        for i in range(num_envs):
+            self._set_map_frame(i, self.sim.layout(i).world.grid)
 
         if cfg.action_type == "discrete":
             lv = np.asarray(cfg.linear_levels, dtype=np.float64)
@@ -134,19 +144,88 @@ class NavCore:
         )
 
         n = num_envs
-        self.geodesic = None
         self._reward_geodesic = cfg.reward.shaping and cfg.reward.progress_metric == "geodesic"
-        if self._reward_geodesic or cfg.path_hint:
-            self.geodesic = GeodesicField(
-                world.grid, robot.collision_radius, cfg.reward.geodesic_resolution
-            )
-            self.geodesic_maps = np.zeros((n, *self.geodesic.shape), dtype=np.float32)
+        self._fields: dict[int, GeodesicField] = {}
+        self.reward_fields = self.hint_fields = None
+        if self._reward_geodesic:  # on the true map (the clutter too): a training signal
+            self.reward_fields = GeodesicBank([self._field(i, None) for i in range(n)])
+        if cfg.path_hint:  # on the known plan: what the robot may know
+            plans = [self._plan(i) for i in range(n)]
+            if self.reward_fields is not None and all(
+                p is self.sim.layout(i).world.grid for i, p in enumerate(plans)
+            ):
+                self.hint_fields = self.reward_fields  # one map: one field
+            else:
+                self.hint_fields = GeodesicBank([self._field(i, p) for i, p in enumerate(plans)])
+        # The lookahead's static map: the known plan (a site's clutter is seen by the lidar only).
+        self.plan_clear = None
+        if self.site_layouts is not None and cfg.action_lookahead:
+            first = self.sim.layout(0).clear
+            self.plan_clear = np.zeros((n, *first.shape), dtype=np.float32)
+            for i in range(n):
+                self._set_plan_clear(i)
         self.obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self._every = np.arange(n)
         self.prev_cmd = np.zeros((n, 2))
         self.phi = np.zeros((n, 3))  # potentials of the current state, by term
         self.ep_return = np.zeros(n)
         self.ep_length = np.zeros(n, dtype=np.int64)
+
+    # -- maps ----------------------------------------------------------------------------------
+
+    def _plan(self, i: int):
+        """Environment ``i``'s known plan: its floor's, or the scenario's."""
+        if self.site_layouts is not None:
+            return self.site_layouts.floors[i].plan
+        return self.scenario.known_plan
+
+    def _field(self, i: int, grid) -> GeodesicField:
+        """A distance field on ``grid`` (None: environment ``i``'s true map), one per grid."""
+        grid = self.sim.layout(i).world.grid if grid is None else grid
+        key = id(grid)
+        if key not in self._fields:
+            if len(self._fields) > 4 * self.num_envs:  # floors long replaced
+                self._fields.clear()
+            self._fields[key] = GeodesicField(
+                grid, self.world.robot.collision_radius, self.config.reward.geodesic_resolution
+            )
+        return self._fields[key]
+
+    def _set_map_frame(self, i: int, grid) -> None:
+        x0, x1, y0, y1 = grid.extent
+        self.map_centre[i] = (x0 + x1) / 2, (y0 + y1) / 2
+        self.map_half_size[i] = (x1 - x0) / 2, (y1 - y0) / 2
+
+    def seed_layouts(self, seed: int | None) -> None:
+        """Training on a site scenario: start the floor sequence of run seed ``seed`` (it is a
+        function of the seed alone); nothing on a fixed scenario or a fixed set of floors."""
+        if self.site_layouts is not None and not self.site_layouts.fixed:
+            for i, floor in self.site_layouts.restart(seed):
+                self._put_floor(i, floor)
+
+    def _set_plan_clear(self, i: int) -> None:
+        """Environment ``i``'s known plan as the lookahead's clearance field (the plan has its
+        floor's cells, so it lies in the floor's slot frame)."""
+        field = self._plan(i).framed().clearance
+        h, w = field.shape
+        if h > self.plan_clear.shape[1] or w > self.plan_clear.shape[2]:
+            grown = np.zeros((self.num_envs, max(h, self.plan_clear.shape[1]),
+                              max(w, self.plan_clear.shape[2])), dtype=np.float32)  # fmt: skip
+            grown[:, : self.plan_clear.shape[1], : self.plan_clear.shape[2]] = self.plan_clear
+            self.plan_clear = grown
+        self.plan_clear[i] = 0.0
+        self.plan_clear[i, :h, :w] = field
+
+    def _put_floor(self, i: int, floor: SiteFloor) -> None:
+        """Environment ``i`` on ``floor`` from its next episode on."""
+        self.sim.set_layout(i, floor.arrays)
+        self._set_map_frame(i, floor.arrays.world.grid)
+        if self.plan_clear is not None:
+            self._set_plan_clear(i)
+        if self.reward_fields is not None:
+            self.reward_fields.set_field(i, self._field(i, None))
+        if self.hint_fields is not None and self.hint_fields is not self.reward_fields:
+            self.hint_fields.set_field(i, self._field(i, floor.plan))
 
     # -- actions -------------------------------------------------------------------------------
 
@@ -194,7 +273,7 @@ class NavCore:
             pose = sim.pose[rows]
             j = self.pose_offset
             frame[:, j : j + 2] = np.clip(
-                (pose[:, :2] - self.map_centre) / self.map_half_size, -1, 1
+                (pose[:, :2] - self.map_centre[rows]) / self.map_half_size[rows], -1, 1
             )
             frame[:, j + 2] = np.cos(pose[:, 2])
             frame[:, j + 3] = np.sin(pose[:, 2])
@@ -208,14 +287,15 @@ class NavCore:
         return frame, phi
 
     def path_heading(self, rows: np.ndarray | slice) -> np.ndarray:
-        """Angle from the heading to the downhill direction of the geodesic distance."""
-        s, g = self.sim, self.geodesic
+        """Angle from the heading to the downhill direction of the geodesic distance on the
+        known plan."""
+        s, g = self.sim, self.hint_fields
         which = np.arange(self.num_envs)[rows]
         x, y, th = s.pose[rows, 0], s.pose[rows, 1], s.pose[rows, 2]
         h = g.res
-        look = g.lookup_many
-        dx = look(self.geodesic_maps, which, x + h, y) - look(self.geodesic_maps, which, x - h, y)
-        dy = look(self.geodesic_maps, which, x, y + h) - look(self.geodesic_maps, which, x, y - h)
+        look = g.lookup
+        dx = look(which, x + h, y) - look(which, x - h, y)
+        dy = look(which, x, y + h) - look(which, x, y - h)
         ang = np.arctan2(-dy, -dx) - th
         return (ang + math.pi) % (2 * math.pi) - math.pi
 
@@ -272,8 +352,9 @@ class NavCore:
             horizon=cfg.action_lookahead, switch=cfg.lookahead_switch,
             turnback=cfg.lookahead_turnback, reflect=cfg.lookahead_reflect,
             dt=self.world.episode.dt, v_max=robot.v_max, w_max=robot.w_max, dv_max=s.dv_max,
-            dw_max=s.dw_max, env_slot=s.env_slot, clear=s.slots.clear, origin=s.slots.origin,
-            res=s.res,
+            dw_max=s.dw_max, env_slot=s.env_slot,
+            clear=s.slots.clear if self.plan_clear is None else self.plan_clear,
+            origin=s.slots.origin, res=s.res,
             inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=s.disc_pos,
             disc_vel=s.disc_vel, disc_radius=s.disc_radius, seen=seen, out=out,
         )  # fmt: skip
@@ -307,9 +388,10 @@ class NavCore:
         s = self.sim
         s.ranges[0] = ranges
         s.pose[0], s.vel[0] = pose, vel
-        sensed = getattr(self, "_sensed_goal", None)  # the goal of geodesic_maps[0]
-        if self.geodesic is not None and (sensed is None or not np.array_equal(sensed, goal)):
-            self.geodesic_maps[0] = self.geodesic.compute(*goal)
+        sensed = getattr(self, "_sensed_goal", None)  # the goal of the maps of environment 0
+        if not (sensed is not None and np.array_equal(sensed, goal)):
+            for bank in self._banks():
+                bank.compute(0, *goal)
             self._sensed_goal = np.array(goal, dtype=np.float64)
         s.goal[0] = goal
         dx, dy = s.goal[0] - s.pose[0, :2]
@@ -336,12 +418,15 @@ class NavCore:
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """New episodes where ``mask`` (all if None); their observations are refreshed."""
-        self.sim.reset(mask)
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        if self.site_layouts is not None:
+            for i, floor in self.site_layouts.due(rows):
+                self._put_floor(i, floor)
+        self.sim.reset(mask)
         self.prev_cmd[rows] = 0.0
-        if self.geodesic is not None:
+        for bank in self._banks():
             for i in rows:
-                self.geodesic_maps[i] = self.geodesic.compute(*self.sim.goal[i])
+                bank.compute(i, *self.sim.goal[i])
         self.ep_return[rows] = 0.0
         self.ep_length[rows] = 0
         frame, self.phi[rows] = self._observe(rows)
@@ -353,9 +438,7 @@ class NavCore:
         if not self._reward_geodesic:
             return s.goal_dist[rows]
         which = np.arange(self.num_envs)[rows]
-        return self.geodesic.lookup_many(
-            self.geodesic_maps, which, s.pose[rows, 0], s.pose[rows, 1]
-        ).astype(np.float64)
+        return self.reward_fields.lookup(which, s.pose[rows, 0], s.pose[rows, 1]).astype(np.float64)
 
     def step(self, actions: Any) -> dict[str, np.ndarray]:
         """Advance all environments (no reset). Returns reward, terminated, truncated, terms."""
@@ -394,20 +477,41 @@ class NavCore:
         "disc_speed", "disc_wp_idx", "disc_active", "disc_appear",
     )  # fmt: skip
 
+    def _banks(self) -> list[GeodesicBank]:
+        """The distance maps kept per environment: the reward's, the path hint's (one if
+        shared)."""
+        banks = [self.reward_fields, self.hint_fields]
+        return [b for j, b in enumerate(banks) if b is not None and b not in banks[:j]]
+
     def get_state(self) -> dict[str, np.ndarray]:
         """Copies of every array that changes while stepping (restore with :meth:`set_state`)."""
-        names = self._CORE_STATE + (("geodesic_maps",) if self.geodesic is not None else ())
-        state = {f"core.{k}": getattr(self, k).copy() for k in names}
+        state = {f"core.{k}": getattr(self, k).copy() for k in self._CORE_STATE}
+        for name, bank in zip(("geodesic_maps", "hint_maps"), self._banks(), strict=False):
+            state[f"core.{name}"] = bank.maps.copy()
         state.update({f"sim.{k}": getattr(self.sim, k).copy() for k in self._SIM_STATE})
+        if self.site_layouts is not None:
+            state.update({f"floors.{k}": v for k, v in self.site_layouts.get_state().items()})
         return state
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Continue exactly where :meth:`get_state` was taken (same scenario and num_envs)."""
+        if self.site_layouts is not None:
+            floors = {k.partition(".")[2]: v for k, v in state.items() if k.startswith("floors.")}
+            for i, floor in self.site_layouts.set_state(floors):
+                self._put_floor(i, floor)
+        banks = dict(zip(("geodesic_maps", "hint_maps"), self._banks(), strict=False))
         for key, value in state.items():
             owner, _, name = key.partition(".")
+            if owner == "floors":
+                continue
+            value = np.asarray(value)
+            if owner == "core" and name in banks:  # maps padded to the floors of their time
+                banks[name].resize(value.shape[1:])
+                banks[name].maps[...] = 0.0
+                banks[name].maps[:, : value.shape[1], : value.shape[2]] = value
+                continue
             target = self if owner == "core" else self.sim
             current = getattr(target, name)
-            value = np.asarray(value)
             if value.shape != current.shape:
                 raise ValueError(f"state {key}: shape {value.shape}, expected {current.shape}")
             current[...] = value.view(current.dtype) if value.dtype != current.dtype else value
@@ -424,5 +528,25 @@ class NavCore:
         }
 
 
-def _with_beams(world, beams: int):
-    return dataclasses.replace(world, lidar=dataclasses.replace(world.lidar, beams=int(beams)))
+def _disc_speeds(scenario: Scenario) -> list[float]:
+    """Top speeds of the scenario's moving obstacles (a site's workers and carts included; an
+    episode of a site has the site's)."""
+    scenario = scenario.drawn_from or scenario
+    speeds = [d.speed[1] for d in scenario.world.discs]
+    crowd = scenario.site.crowd if scenario.site is not None else None
+    if crowd is not None:
+        speeds += [crowd.worker_speed[1], crowd.cart_speed[1]]
+    return speeds
+
+
+def _diagonal(scenario: Scenario) -> float:
+    """The default goal-distance scale: the map's diagonal; on generated floors the diagonal of
+    the largest floor the scenario draws (one scale for every floor; an episode of a site has
+    the site's)."""
+    scenario = scenario.drawn_from or scenario
+    floor = scenario.site.floor if scenario.site is not None else None
+    if floor is not None:
+        side = floor.size[1] + 2 * floor.outer_wall
+        return math.hypot(side, side)
+    x0, x1, y0, y1 = scenario.world.grid.extent
+    return math.hypot(x1 - x0, y1 - y0)

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -34,6 +33,9 @@ class EpisodeBatch:
     """Goal (x, y) of each episode."""
     smoothness: np.ndarray | None = None
     """Mean |w_t - w_(t-1)| per step (rad/s) of each episode's commands, from rest."""
+    optimal: np.ndarray | None = None
+    """L* of each episode (:func:`optimal_lengths`), where computed with the episodes (a site
+    scenario: on each episode's own floor, while it is at hand)."""
 
     def rate(self, outcome: int) -> float:
         """Fraction of episodes that ended with ``outcome``."""
@@ -65,51 +67,22 @@ def run_seeded_episodes(
         return EpisodeBatch(
             seeds, empty, empty, empty, empty, empty, np.zeros((0, 3)), np.zeros((0, 2)), empty
         )
+    joined = {f: [getattr(p, f) for p in parts] for f in _FIELDS}
     return EpisodeBatch(
-        seeds,
-        *(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS),
+        seeds, **{f: None if v[0] is None else np.concatenate(v) for f, v in joined.items()}
     )
 
 
 _FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal",
-           "smoothness")  # fmt: skip
+           "smoothness", "optimal")  # fmt: skip
 
 
-class _CoreStack:
-    """One-environment cores stepped as one batch: the episodes of a site scenario, each on
-    its own layout (what :func:`_run_chunk` reads of a NavCore, concatenated)."""
-
-    def __init__(self, scenarios: list[Scenario], seeds: np.ndarray, env_options: dict):
-        self.cores = [NavCore(sc, 1, seed=[int(s)], **env_options)
-                      for sc, s in zip(scenarios, seeds, strict=True)]  # fmt: skip
-
-    def reset(self) -> None:
-        for c in self.cores:
-            c.reset()
-
-    def __getattr__(self, name: str) -> np.ndarray:  # obs, prev_cmd
-        return np.concatenate([getattr(c, name) for c in self.cores])
-
-    @property
-    def sim(self) -> SimpleNamespace:
-        names = ("pose", "goal", "steps", "path_len", "min_clear")
-        return SimpleNamespace(**{k: np.concatenate([getattr(c.sim, k) for c in self.cores])
-                                  for k in names})  # fmt: skip
-
-    def step(self, actions: Any) -> dict[str, np.ndarray]:
-        a = np.asarray(actions)
-        outs = [c.step(a[i : i + 1]) for i, c in enumerate(self.cores)]
-        return {k: np.concatenate([o[k] for o in outs]) for k in ("reward", "outcome")}
-
-
-def _batch_of(scenario, seeds: np.ndarray, env_options: dict):
-    """A NavCore over ``seeds``; on a site scenario a stack of each seed's own layout."""
-    from deconav.envs.sites import episode_scenario
-
+def _batch_of(scenario, seeds: np.ndarray, env_options: dict) -> NavCore:
+    """A NavCore over ``seeds``; on a site scenario each environment on its seed's floor."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    if sc.site is None:
-        return NavCore(sc, len(seeds), seed=[int(s) for s in seeds], **env_options)
-    return _CoreStack([episode_scenario(sc, int(s)) for s in seeds], seeds, env_options)
+    seeds_list = [int(s) for s in seeds]
+    layouts = seeds_list if sc.site is not None else None
+    return NavCore(sc, len(seeds), seed=seeds_list, layout_seeds=layouts, **env_options)
 
 
 def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBatch:
@@ -117,6 +90,10 @@ def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBa
     core = _batch_of(scenario, seeds, env_options)
     core.reset()
     start, goal = core.sim.pose.copy(), core.sim.goal.copy()
+    optimal = None
+    if core.site_layouts is not None:  # each floor's L*, while the floors are at hand
+        grids = [core.sim.layout(i).world.grid for i in range(n)]
+        optimal = _optimal(core.world, grids, start, goal)
     outcome = np.zeros(n, dtype=np.int64)
     steps = np.zeros(n, dtype=np.int64)
     ret = np.zeros(n)
@@ -137,7 +114,7 @@ def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBa
             clear[ended] = core.sim.min_clear[ended]
             running &= ~ended
     smooth = turn_change / np.maximum(steps, 1)
-    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal, smooth)
+    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal, smooth, optimal)
 
 
 def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray:
@@ -145,22 +122,34 @@ def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray
     (an episode succeeds within ``goal_tolerance``), i.e. the fast-marching geodesic distance on
     the map's own grid with obstacles inflated by the collision radius, less the tolerance.
     First order: about 1.5 % long round a wall end on a 2.5 cm grid (tested), so path ratios read
-    slightly low near walls."""
+    slightly low near walls. On a site scenario, the values the episodes brought
+    (``batch.optimal``) or each episode's floor drawn again."""
     from deconav.envs.sites import episode_scenario
+
+    if batch.optimal is not None:
+        return batch.optimal
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    if sc.site is None:
+        grids = [sc.world.grid] * len(batch.seeds)
+    else:
+        grids = [episode_scenario(sc, int(s)).world.grid for s in batch.seeds]
+    return _optimal(sc.world, grids, batch.start, batch.goal)
+
+
+def _optimal(world, grids: list, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """:func:`optimal_lengths` of episodes from ``start`` to ``goal``, episode k on
+    ``grids[k]`` (a field per distinct grid)."""
     from deconav.sim.geodesic import GeodesicField
 
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    world = sc.world
-    field = None if sc.site is not None else GeodesicField(world.grid, world.robot.collision_radius)
+    fields: dict[int, GeodesicField] = {}
     tol = world.episode.goal_tolerance
-    out = np.empty(len(batch.seeds))
-    for k in range(len(batch.seeds)):
-        gx, gy = batch.goal[k]
-        if sc.site is not None:  # each episode on its own layout
-            grid = episode_scenario(sc, int(batch.seeds[k])).world.grid
-            field = GeodesicField(grid, world.robot.collision_radius)
-        d = field.compute(gx, gy)
-        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
+    out = np.empty(len(grids))
+    for k, grid in enumerate(grids):
+        if id(grid) not in fields:
+            fields = {id(grid): GeodesicField(grid, world.robot.collision_radius)}  # keep one
+        field = fields[id(grid)]
+        d = field.compute(*goal[k])
+        out[k] = field.lookup(d, start[k, :1], start[k, 1:2])[0] - tol
     return np.maximum(out, 1e-6)
 
 

@@ -35,8 +35,10 @@ class EnvOptions:
     """Override the scenario's lidar beam count (None keeps it; 24 in the built-in scenarios)."""
     path_hint: bool = False
     """Append the direction of the shortest drivable path to the goal (the downhill direction of
-    the static map's geodesic distance, relative to the heading, / pi): what a global planner
-    gives a local one. Not the paper's observation; off by default."""
+    the geodesic distance on the known plan, relative to the heading, / pi): what a global
+    planner on the building's plan gives a local one. On a site scenario the plan has no
+    clutter, so the hint leads through doors and past columns, not round pallets. Not the
+    paper's observation; off by default."""
     map_pose: bool = False
     """Append the robot's pose on the map, as a localiser (AMCL) on the known floor plan gives
     it: ``[x, y]`` relative to the map's centre over its half-size, and ``cos, sin`` of the
@@ -54,7 +56,8 @@ class EnvOptions:
     ``survived steps / H`` over the next H steps, the robot on the held action's arc and the
     tracked discs (as ``obstacle_tracks``) at constant velocity (:mod:`deconav.envs.lookahead`,
     a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
-    discrete actions only; 0 = off."""
+    discrete actions only; 0 = off. The static map it checks is the known plan: on a site
+    scenario the structure without the clutter (which the robot sees only by its lidar)."""
     lookahead_switch: bool = False
     """With ``action_lookahead``: after each action's first step, the best of all actions may be
     held for the rest of the horizon (is there a way out after this action?), instead of the
@@ -66,6 +69,15 @@ class EnvOptions:
     lookahead_reflect: bool = False
     """With ``action_lookahead``: predict each tracked disc bouncing off the static map (the
     simulator's own reflection) instead of passing through walls at constant velocity."""
+    goal_scale: float | None = None
+    """Goal distances enter the observation as ``min(d / goal_scale, 1)`` (m). None: the map's
+    diagonal, as in the paper, so the same distance reads differently on another map; on a site
+    scenario the diagonal of the largest floor it draws. A policy meant for many maps (the
+    generalist) wants a number here, fixed with the model."""
+    layout_episodes: int = 10
+    """On a site scenario in training: episodes an environment drives on one generated floor
+    (new start, goal and movers each time) before it takes the next floor. Evaluation gives
+    every episode its own floor."""
     lidar_scale: str = "linear"
     """How ranges enter the observation: ``linear`` (r / range_max) or ``log``
     (log(r / range_min) / log(range_max / range_min), finer resolution near obstacles, where it
@@ -100,6 +112,11 @@ def check_options(options: EnvOptions, source: str | Path | None = None, prefix:
         (o.action_lookahead or not o.lookahead_reflect, "lookahead_reflect",
          "needs action_lookahead > 0"),
         (o.lidar_scale in ("linear", "log"), "lidar_scale", "use 'linear' or 'log'"),
+        (o.goal_scale is None or (isinstance(o.goal_scale, (int, float)) and not isinstance(
+            o.goal_scale, bool) and 0 < o.goal_scale < float("inf")), "goal_scale",
+         "must be a distance > 0 (m), or null for the map's diagonal"),
+        (whole(o.layout_episodes) and o.layout_episodes >= 1, "layout_episodes",
+         "must be a whole number >= 1"),
         (len(o.linear_levels) >= 1, "linear_levels", "needs at least one velocity"),
         (len(o.angular_levels) >= 1, "angular_levels", "needs at least one velocity"),
     ]  # fmt: skip

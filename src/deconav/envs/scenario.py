@@ -89,6 +89,9 @@ class Scenario:
     """The known plan (structure only, no clutter) where it differs from ``world.grid``."""
     layout: Any = field(default=None, repr=False)
     """The :class:`~deconav.sim.layout.SiteLayout` an episode's scenario was made from."""
+    drawn_from: Any = field(default=None, repr=False)
+    """The site scenario an episode's scenario was drawn from (its observation scales are the
+    site's: :class:`~deconav.envs.core.NavCore`)."""
 
     @property
     def known_plan(self) -> OccupancyGrid:

@@ -156,7 +156,7 @@ def episode_scenario(scenario, seed: int):
     world = dataclasses.replace(scenario.world, grid=layout.grid, discs=base + layout.discs)
     return dataclasses.replace(
         scenario, name=f"{scenario.name}@{seed}", world=world, site=None, plan=layout.plan,
-        layout=layout,
+        layout=layout, drawn_from=scenario,
     )  # fmt: skip
 
 

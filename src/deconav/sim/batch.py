@@ -132,7 +132,11 @@ class BatchSim:
         else:
             if len(layouts) != n:
                 raise ValueError(f"expected {n} layouts (one per environment), got {len(layouts)}")
-            prepared = [self._prepared(w) for w in layouts]
+            done: dict[int, LayoutArrays] = {}  # a world given for several envs: prepared once
+            for w in layouts:
+                if id(w) not in done:
+                    done[id(w)] = self._prepared(w)
+            prepared = [done[id(w)] for w in layouts]
             self.env_slot = np.arange(n, dtype=np.int64)
         self.slots = SlotStacks(prepared[0], len(prepared))
         for s, lay in enumerate(prepared[1:], start=1):

@@ -85,8 +85,57 @@ class GeodesicField:
         return _bilinear(fields, which, x, y, self.origin, self.res)
 
 
-def _bilinear(fields, which, x, y, origin, res) -> np.ndarray:
-    rows, cols = fields.shape[1:]
+class GeodesicBank:
+    """The distance-to-goal maps of N environments, each on its own :class:`GeodesicField` (one
+    object shared where environments share a map), in one padded array ``maps[N, H, W]``.
+
+    Args:
+        fields: one field per environment, all of one resolution.
+    """
+
+    def __init__(self, fields: list[GeodesicField]):
+        self.fields = list(fields)
+        self.res = fields[0].res
+        if any(f.res != self.res for f in fields):
+            raise ValueError("the fields of one bank need one resolution")
+        rows = max(f.shape[0] for f in fields)
+        cols = max(f.shape[1] for f in fields)
+        self.maps = np.zeros((len(fields), rows, cols), dtype=np.float32)
+        self.origin = np.array([f.origin for f in fields], dtype=np.float64)
+        self.shape = np.array([f.shape for f in fields], dtype=np.int64)
+
+    def set_field(self, i: int, field: GeodesicField) -> None:
+        """Environment ``i`` on ``field`` from now on (its map is recomputed by :meth:`compute`)."""
+        if field.res != self.res:
+            raise ValueError("the fields of one bank need one resolution")
+        rows, cols = field.shape
+        if rows > self.maps.shape[1] or cols > self.maps.shape[2]:
+            self.resize((max(rows, self.maps.shape[1]), max(cols, self.maps.shape[2])))
+        self.fields[i] = field
+        self.origin[i] = field.origin
+        self.shape[i] = field.shape
+
+    def resize(self, shape: tuple[int, int]) -> None:
+        """Pad ``maps`` to at least ``shape`` (a restored state may come from larger maps)."""
+        rows, cols = max(shape[0], self.maps.shape[1]), max(shape[1], self.maps.shape[2])
+        grown = np.zeros((len(self.fields), rows, cols), dtype=np.float32)
+        grown[:, : self.maps.shape[1], : self.maps.shape[2]] = self.maps
+        self.maps = grown
+
+    def compute(self, i: int, gx: float, gy: float) -> None:
+        """Environment ``i``'s map of the distance to the goal ``(gx, gy)``."""
+        field = self.fields[i].compute(gx, gy)
+        self.maps[i, : field.shape[0], : field.shape[1]] = field
+
+    def lookup(self, which: np.ndarray, x, y) -> np.ndarray:
+        """Environment ``which[k]``'s distance at ``(x[k], y[k])``, bilinear, clamped to its map."""
+        which = np.asarray(which)
+        o, shape = self.origin[which], self.shape[which]
+        return _bilinear(self.maps, which, x, y, (o[:, 0], o[:, 1]), self.res, shape)
+
+
+def _bilinear(fields, which, x, y, origin, res, shape=None) -> np.ndarray:
+    rows, cols = fields.shape[1:] if shape is None else (shape[:, 0], shape[:, 1])
     fx = np.clip((np.asarray(x, dtype=float) - origin[0]) / res - 0.5, 0.0, cols - 1.000001)
     fy = np.clip((np.asarray(y, dtype=float) - origin[1]) / res - 0.5, 0.0, rows - 1.000001)
     c0 = fx.astype(np.int64)

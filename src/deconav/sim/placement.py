@@ -44,9 +44,13 @@ class Placement:
     disc: np.ndarray
 
 
-def placement(world: WorldSpec) -> Placement:
+def placement(world: WorldSpec, far_starts_only: bool = False) -> Placement:
     """The candidate cells of ``world``, or a :class:`ConfigError` naming the field that makes
-    its episodes impossible or broken."""
+    its episodes impossible or broken.
+
+    ``far_starts_only``: where some starts have no goal ``min_goal_distance`` away (a small
+    generated floor), keep only the starts that have one instead of refusing the world (a
+    world that passes the check keeps every start)."""
     grid, ep, robot = world.grid, world.episode, world.robot
     if grid.occupied.all():
         raise ConfigError(None, "map", "every cell is occupied: the map has no free space")
@@ -64,7 +68,15 @@ def placement(world: WorldSpec) -> Placement:
     X, Y = grid.cell_centers()
     start = _cells(world, reachable, X, Y, ep.start_regions, "start")
     goal = _cells(world, reachable, X, Y, ep.goal_regions, "goal")
-    _check_goal_distance(start, goal, ep.min_goal_distance, grid.resolution)
+    try:
+        _check_goal_distance(start, goal, ep.min_goal_distance, grid.resolution)
+    except ConfigError:
+        if not far_starts_only:
+            raise
+        far = _farthest_goal(start, _extremes(goal)) >= ep.min_goal_distance
+        if not far.any():
+            raise
+        start = np.ascontiguousarray(start[far])
     r_max = max((d.radius for d in world.discs), default=0.0)
     widest = float(clear[reachable].max())
     for i, d in enumerate(world.discs):
@@ -131,12 +143,8 @@ def _check_goal_distance(start: np.ndarray, goal: np.ndarray, d_min: float, res:
     closer goal than asked)."""
     if d_min <= 0:
         return
-    ends = _extremes(goal)
     starts = start[:: max(1, len(start) // _STARTS_CHECKED)]
-    far = np.concatenate([
-        np.sqrt(((chunk[:, None, :] - ends[None, :, :]) ** 2).sum(-1)).max(1)
-        for chunk in np.array_split(starts, max(1, len(starts) // 256))
-    ]) + res  # fmt: skip
+    far = _farthest_goal(starts, _extremes(goal)) + res
     worst = int(np.argmin(far))
     if far[worst] < d_min:
         x, y = starts[worst]
@@ -145,6 +153,14 @@ def _check_goal_distance(start: np.ndarray, goal: np.ndarray, d_min: float, res:
             f"{d_min} m, but from the start ({x:.2f}, {y:.2f}) the farthest goal is "
             f"{far[worst]:.2f} m away; lower it or widen the start and goal regions",
         )  # fmt: skip
+
+
+def _farthest_goal(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Per start, the distance to the farthest of ``ends`` (the goals' hull)."""
+    return np.concatenate([
+        np.sqrt(((chunk[:, None, :] - ends[None, :, :]) ** 2).sum(-1)).max(1)
+        for chunk in np.array_split(starts, max(1, len(starts) // 256))
+    ])  # fmt: skip
 
 
 def _extremes(points: np.ndarray) -> np.ndarray:

@@ -84,10 +84,12 @@ class LayoutArrays:
 
 def prepare_layout(world: WorldSpec, lidar_method: str = "auto") -> LayoutArrays:
     """What a batch needs of ``world`` to step on it (the checks of
-    :func:`~deconav.sim.placement.placement` included: an impossible world is refused here)."""
+    :func:`~deconav.sim.placement.placement` included: an impossible world is refused here;
+    starts with no goal ``min_goal_distance`` away are left out, as on a small generated floor:
+    the scenario loader refuses a fixed world that has any)."""
     framed = world.grid.framed()
     march, edges = lidar_maps(framed, world.lidar.range_max, lidar_method)
-    p = placement(world)
+    p = placement(world, far_starts_only=True)
     kinds = (p.start, p.goal, p.disc)
     sets: list[np.ndarray] = []
     cand_range = np.zeros((3, 2), dtype=np.int64)

@@ -1,0 +1,206 @@
+"""Which floor each environment of a site scenario drives: a floor per environment, replaced
+from a stream prepared ahead in worker processes (issue 23 item 4, docs/sites.md).
+
+Training draws floor number ``c`` (0, 1, 2, ... in the order environments ask for one) from
+layout seed ``(base + c) mod HELD_OUT_SEED``, ``base`` a hash of the run's seed, so a training
+run never draws a held-out floor and the sequence is a function of the seed alone: ``--resume``
+rebuilds the same floors from the counter. An environment keeps its floor for
+``layout_episodes`` episodes (new starts, goals and movers each time), then takes the next one.
+Evaluation gives every environment the floor of its own episode seed instead.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses
+import multiprocessing
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from deconav.envs.scenario import Scenario
+from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
+from deconav.sim.grid import OccupancyGrid
+from deconav.sim.slots import LayoutArrays, prepare_layout
+from deconav.sim.world import WorldSpec
+
+
+@dataclass
+class SiteFloor:
+    """One floor, ready for a slot of the batch."""
+
+    seed: int
+    arrays: LayoutArrays
+    """What the simulator steps on (``arrays.world``: map with clutter, discs)."""
+    plan: OccupancyGrid
+    """The known plan: what ``path_hint`` plans on."""
+
+
+def with_beams(world: WorldSpec, beams: int | None) -> WorldSpec:
+    """``world`` with ``beams`` lidar beams (None: as it is)."""
+    if beams is None:
+        return world
+    return dataclasses.replace(world, lidar=dataclasses.replace(world.lidar, beams=int(beams)))
+
+
+def site_floor(scenario: Scenario, seed: int, beams: int | None = None) -> SiteFloor:
+    """Floor ``seed`` of a site scenario, prepared for a batch (``beams``: the env option)."""
+    ep = episode_scenario(scenario, int(seed))
+    arrays = prepare_layout(with_beams(ep.world, beams))
+    return SiteFloor(int(seed), arrays, ep.known_plan)
+
+
+def max_discs(scenario: Scenario) -> int:
+    """The most moving discs a floor of ``scenario`` can have (the batch's disc rows)."""
+    crowd = scenario.site.crowd
+    base = 0 if scenario.site.floor is not None else scenario.world.num_discs
+    if crowd is None:
+        return base
+    return base + crowd.workers[1] + crowd.carts[1] + crowd.drops[1]
+
+
+def base_seed(seed: int | None) -> int:
+    """Where a training run's floor sequence starts, from its seed (in ``0 .. HELD_OUT_SEED``)."""
+    entropy = None if seed is None else [int(seed), 23]  # None: a fresh stream
+    state = np.random.SeedSequence(entropy).generate_state(1)
+    return int(state[0]) % HELD_OUT_SEED
+
+
+_WORKER_SCENARIO: dict[str, Any] = {}
+
+
+def _init_worker(scenario: Scenario, beams: int | None) -> None:
+    from deconav.sim import set_sim_threads
+
+    set_sim_threads(1)  # the workers only generate floors; the cores are for training
+    _WORKER_SCENARIO.update(scenario=scenario, beams=beams)
+
+
+def _worker_floor(seed: int) -> SiteFloor:
+    return site_floor(_WORKER_SCENARIO["scenario"], seed, _WORKER_SCENARIO["beams"])
+
+
+class FloorStream:
+    """Floors ``base + c`` for ``c = 0, 1, ...``, generated ``ahead`` of use in ``workers``
+    background processes (0: on the calling thread, when asked).
+
+    Args:
+        scenario: a site scenario.
+        base: the first layout seed (:func:`base_seed`).
+        beams: the env's ``beams`` option.
+        workers: background processes (floor generation is 30-90 ms of CPU each).
+        ahead: floors kept in preparation.
+    """
+
+    def __init__(
+        self, scenario: Scenario, base: int, beams: int | None, workers: int = 1, ahead: int = 8
+    ):
+        self.scenario, self.base, self.beams = scenario, int(base), beams
+        self.ahead = max(1, int(ahead))
+        self._pending: dict[int, cf.Future] = {}
+        self._pool = None
+        if workers > 0:
+            ctx = multiprocessing.get_context("spawn")  # no fork of a process running threads
+            self._pool = cf.ProcessPoolExecutor(
+                workers, mp_context=ctx, initializer=_init_worker, initargs=(scenario, beams)
+            )
+
+    def seed_of(self, c: int) -> int:
+        return (self.base + int(c)) % HELD_OUT_SEED
+
+    def get(self, c: int) -> SiteFloor:
+        """Floor number ``c``, and the next ``ahead`` put in preparation."""
+        if self._pool is None:
+            return site_floor(self.scenario, self.seed_of(c), self.beams)
+        for k in range(c, c + self.ahead + 1):
+            if k not in self._pending:
+                self._pending[k] = self._pool.submit(_worker_floor, self.seed_of(k))
+        for k in [k for k in self._pending if k < c]:  # skipped (after a resume): drop them
+            self._pending.pop(k).cancel()
+        return self._pending.pop(c).result()
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+
+class SiteLayouts:
+    """The floor of every environment of a site scenario's batch.
+
+    Args:
+        scenario: a site scenario.
+        num_envs: environments.
+        seed: the run's seed (training: where its floor sequence starts).
+        layout_seeds: evaluation: one layout seed per environment, kept (None: training).
+        layout_episodes: training: episodes an environment drives on a floor before the next.
+        beams: the env's ``beams`` option.
+        workers: background processes preparing training floors.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        num_envs: int,
+        seed: int | None,
+        layout_seeds: list[int] | None = None,
+        layout_episodes: int = 1,
+        beams: int | None = None,
+        workers: int = 1,
+    ):
+        self.num_envs = num_envs
+        self.scenario, self.beams, self.workers = scenario, beams, workers
+        self.fixed = layout_seeds is not None
+        self.layout_episodes = int(layout_episodes)
+        self.stream = None
+        self.counter = 0
+        self.episodes = np.zeros(num_envs, dtype=np.int64)  # episodes begun on the current floor
+        if self.fixed:
+            self.floors = [site_floor(scenario, int(s), beams) for s in layout_seeds]
+        else:
+            self.restart(seed)
+
+    def restart(self, seed: int | None) -> list[tuple[int, SiteFloor]]:
+        """Training: start the floor sequence of run seed ``seed`` again (floors ``0 .. N - 1``
+        now); returns every environment with its new floor."""
+        self.close()
+        self.stream = FloorStream(self.scenario, base_seed(seed), self.beams, self.workers)
+        self.floors = [self.stream.get(c) for c in range(self.num_envs)]
+        self.counter = self.num_envs
+        self.episodes[:] = 0
+        return list(enumerate(self.floors))
+
+    def due(self, rows: np.ndarray) -> list[tuple[int, SiteFloor]]:
+        """Environments of ``rows`` (about to start an episode) that change floor first, each
+        with its new floor, in order of ``rows``; counts the episodes."""
+        changes = []
+        if not self.fixed:
+            for i in rows:
+                if self.episodes[i] >= self.layout_episodes:
+                    self.floors[i] = self.stream.get(self.counter)
+                    self.counter += 1
+                    self.episodes[i] = 0
+                    changes.append((int(i), self.floors[i]))
+        self.episodes[rows] += 1
+        return changes
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        seeds = np.array([f.seed for f in self.floors], dtype=np.int64)
+        return {"counter": np.array([self.counter]), "episodes": self.episodes.copy(),
+                "seeds": seeds}  # fmt: skip
+
+    def set_state(self, state: dict[str, np.ndarray]) -> list[tuple[int, SiteFloor]]:
+        """Continue where :meth:`get_state` was taken; returns the floors to put back."""
+        self.counter = int(np.asarray(state["counter"]).reshape(-1)[0])
+        self.episodes[:] = state["episodes"]
+        changes = []
+        for i, s in enumerate(np.asarray(state["seeds"]).tolist()):
+            if s != self.floors[i].seed:
+                self.floors[i] = site_floor(self.scenario, s, self.beams)
+                changes.append((i, self.floors[i]))
+        return changes
+
+    def close(self) -> None:
+        if self.stream is not None:
+            self.stream.close()
