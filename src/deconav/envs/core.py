@@ -145,7 +145,7 @@ class NavCore:
 
         n = num_envs
         self._reward_geodesic = cfg.reward.shaping and cfg.reward.progress_metric == "geodesic"
-        self._fields: dict[int, GeodesicField] = {}
+        self._fields: dict[int, tuple[Any, GeodesicField]] = {}  # by grid: (grid, field)
         self.reward_fields = self.hint_fields = None
         if self._reward_geodesic:  # on the true map (the clutter too): a training signal
             self.reward_fields = GeodesicBank([self._field(i, None) for i in range(n)])
@@ -159,7 +159,8 @@ class NavCore:
                 self.hint_fields = GeodesicBank([self._field(i, p) for i, p in enumerate(plans)])
         # The lookahead's static map: the known plan (a site's clutter is seen by the lidar only).
         self.plan_clear = None
-        if self.site_layouts is not None and cfg.action_lookahead:
+        own_plan = any(self._plan(i) is not self.sim.layout(i).world.grid for i in range(n))
+        if own_plan and cfg.action_lookahead:
             first = self.sim.layout(0).clear
             self.plan_clear = np.zeros((n, *first.shape), dtype=np.float32)
             for i in range(n):
@@ -182,14 +183,15 @@ class NavCore:
     def _field(self, i: int, grid) -> GeodesicField:
         """A distance field on ``grid`` (None: environment ``i``'s true map), one per grid."""
         grid = self.sim.layout(i).world.grid if grid is None else grid
-        key = id(grid)
-        if key not in self._fields:
+        held = self._fields.get(id(grid))
+        if held is None or held[0] is not grid:  # (an id is reused once its grid is gone)
             if len(self._fields) > 4 * self.num_envs:  # floors long replaced
                 self._fields.clear()
-            self._fields[key] = GeodesicField(
+            field = GeodesicField(
                 grid, self.world.robot.collision_radius, self.config.reward.geodesic_resolution
             )
-        return self._fields[key]
+            held = self._fields[id(grid)] = (grid, field)
+        return held[1]
 
     def _set_map_frame(self, i: int, grid) -> None:
         x0, x1, y0, y1 = grid.extent
