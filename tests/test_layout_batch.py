@@ -266,3 +266,14 @@ def test_material_is_never_dropped_at_the_goal():
         spot = sim.disc_wp[:, :, 0]  # a drop never moves off its spot
         np.testing.assert_array_equal(sim.disc_pos[drop], spot[drop])
     assert cancelled > 0  # the rule was exercised
+
+
+def test_the_trainer_refuses_evaluation_floors_from_the_held_out_range(tmp_path, capsys):
+    from deconav.cli import main
+
+    out = tmp_path / "run"
+    args = ["train", "site-static", "--algo", "ppo-s", "--steps", "1000", "--out", str(out)]
+    assert main([*args, "--set", f"eval_seed={HELD_OUT_SEED - 50}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "eval_seed" in err[0] and "held out" in err[0]
+    assert not out.exists()
