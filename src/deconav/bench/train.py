@@ -288,6 +288,7 @@ def sb3_flow_rate(
     steps: int = 16_384,
     num_envs: int = 256,
     n_steps: int = 32,
+    settings: dict[str, tuple[dict[str, str], str]] | None = None,
 ) -> float:
     """Env-steps/s of an SB3 user's PPO on deconav's native vector env, in a fresh process.
 
@@ -297,12 +298,14 @@ def sb3_flow_rate(
     minibatches of 2048; one rollout and update of warm-up, then ``steps`` timed.
 
     Args:
-        setting: a key of :data:`SB3_FLOW_SETTINGS` (numba's pool for the process).
+        setting: a key of ``settings`` (numba's pool for the process).
         scenario, steps, num_envs, n_steps: what is trained and for how long.
+        settings: name -> (environment changes, code run before anything is imported);
+            :data:`SB3_FLOW_SETTINGS` if None.
     """
     from deconav.sim.threads import POOL_VARS
 
-    changes, before = SB3_FLOW_SETTINGS[setting]
+    changes, before = (SB3_FLOW_SETTINGS if settings is None else settings)[setting]
     # As a user who set none of the pool's variables, but for the setting's own.
     env = {k: v for k, v in os.environ.items() if k not in POOL_VARS}
     env.update(changes)
@@ -345,14 +348,20 @@ def run_busy_train_bench(quick: bool = False, peer: bool = True) -> dict[str, An
     return res
 
 
-def sb3_flow_busy(steps: int = 16_384, repeats: int = 3) -> dict[str, Any]:
-    """:func:`sb3_flow_rate` for every one of :data:`SB3_FLOW_SETTINGS`, quiet and beside one
-    busy process, alternated; with the defaults' median ratio to ``NUMBA_NUM_THREADS=1`` per
+def sb3_flow_busy(
+    steps: int = 16_384,
+    repeats: int = 3,
+    settings: dict[str, tuple[dict[str, str], str]] | None = None,
+) -> dict[str, Any]:
+    """:func:`sb3_flow_rate` for every one of ``settings`` (:data:`SB3_FLOW_SETTINGS` if None;
+    they must include ``defaults`` and ``numba_one_thread``), quiet and beside one busy
+    process, alternated; with the defaults' median ratio to ``NUMBA_NUM_THREADS=1`` per
     condition (taken within each round)."""
     from deconav.bench.busy import alternate
 
+    table = SB3_FLOW_SETTINGS if settings is None else settings
     flow = alternate(
-        lambda name, busy: sb3_flow_rate(name, steps=steps), list(SB3_FLOW_SETTINGS), repeats
+        lambda name, busy: sb3_flow_rate(name, steps=steps, settings=table), list(table), repeats
     )
     for cond in ("quiet", "busy"):
         pairs = zip(
