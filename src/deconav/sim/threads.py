@@ -71,6 +71,8 @@ from deconav.errors import DecoNavError
 WAIT_POLICY = "PASSIVE"
 #: ``applied["wait_policy"]`` when the runtime was loaded before deconav and is throttled.
 THROTTLED = "throttled"
+#: The OS name of the parked team's threads (15 characters at most).
+THROTTLE_NAME = "deconav-omp"
 _USER_WAIT = ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")
 #: Every environment variable by which a user chooses the pool (each one wins over a default).
 POOL_VARS = (
@@ -135,11 +137,13 @@ def _throttle_loaded_gomp(size: int, timeout: float = 60.0) -> int:
     callback = ctypes.CFUNCTYPE(None, ctypes.c_void_p)(lambda _: members.append(1))
 
     def park() -> None:
+        # Named for top -H and ps -L: the team's workers inherit the name of this thread.
+        ctypes.CDLL(None).prctl(15, THROTTLE_NAME.encode())  # PR_SET_NAME
         gomp.GOMP_parallel(ctypes.cast(callback, ctypes.c_void_p), None, size, 0)
         started.set()
         threading.Event().wait()  # the team's host thread must live on, or its team ends
 
-    thread = threading.Thread(target=park, name="deconav-openmp-throttle", daemon=True)
+    thread = threading.Thread(target=park, name=THROTTLE_NAME, daemon=True)
     thread.start()
     if not started.wait(timeout):
         raise DecoNavError(f"the OpenMP throttle team of {size} threads did not start")
