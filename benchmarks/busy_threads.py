@@ -38,6 +38,8 @@ CANDIDATES: dict[str, tuple[dict[str, str], str]] = {
     "adaptive": ({}, "adaptive"),
     # deconav's defaults: nothing set, deconav imported first.
     "deconav-default": ({}, "none"),
+    # deconav's defaults with torch imported first (numba then runs on torch's libgomp).
+    "torch-first": ({}, "torch"),
 }
 
 
@@ -64,6 +66,8 @@ def child(name: str, seconds: float, windows: int) -> None:
     _, how = CANDIDATES[name]
     if how == "adaptive":
         numba.set_num_threads(free_cores())
+    elif how == "torch":
+        import torch  # noqa: F401
     elif how in ("launch", "chunk1"):
         numba.get_num_threads()  # starts the pool from the environment as given
     if how == "chunk1":
