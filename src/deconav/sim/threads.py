@@ -127,8 +127,9 @@ _throttle: dict[str, Any] = {}
 def _throttle_loaded_gomp(size: int, timeout: float = 60.0) -> int:
     """Start one OpenMP team of ``size`` threads in the globally loaded libgomp from a parked
     thread and keep it, asleep, for the life of the process; returns the team's size (libgomp
-    may give fewer, e.g. under ``OMP_THREAD_LIMIT``). With more OpenMP threads than CPUs,
-    libgomp's workers spin 100 times before they sleep instead of 300,000."""
+    may give fewer, e.g. under ``OMP_THREAD_LIMIT``; 0 if it has not started within ``timeout``
+    seconds, which only costs the throttle). With more OpenMP threads than CPUs, libgomp's
+    workers spin 100 times before they sleep instead of 300,000."""
     gomp = ctypes.CDLL(None)  # the global scope: the runtime numba's calls bound to
     gomp.GOMP_parallel.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint, ctypes.c_uint]
     gomp.GOMP_parallel.restype = None
@@ -145,10 +146,8 @@ def _throttle_loaded_gomp(size: int, timeout: float = 60.0) -> int:
 
     thread = threading.Thread(target=park, name=THROTTLE_NAME, daemon=True)
     thread.start()
-    if not started.wait(timeout):
-        raise DecoNavError(f"the OpenMP throttle team of {size} threads did not start")
     _throttle.update(thread=thread, callback=callback)
-    return len(members)
+    return len(members) if started.wait(timeout) else 0
 
 
 def _cpus() -> int:
@@ -194,8 +193,8 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
     if applied:
         return applied
     env = os.environ if environ is None else environ
-    result: dict[str, Any] = {"wait_policy": None, "threads": None}
-    result.update(runtime=None, throttle_team=None)
+    result: dict[str, Any] = {"wait_policy": None, "threads": None, "runtime": None}
+    result["throttle_team"] = None
     if not _numba_parallel._is_initialized:
         set_wait = not any(v in env for v in _USER_WAIT)
         runtime = loaded_openmp()
@@ -206,7 +205,8 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
                 result["wait_policy"] = WAIT_POLICY
             elif _is_gnu_openmp(runtime) and _cpus() > 1:
                 result["throttle_team"] = _throttle_loaded_gomp(_cpus())
-                result["wait_policy"] = THROTTLED
+                if result["throttle_team"] == _cpus():  # else libgomp's rule may not hold
+                    result["wait_policy"] = THROTTLED
     omp = _omp_num_threads(env)
     if omp is not None and "NUMBA_NUM_THREADS" not in env:
         result["threads"] = min(omp, numba.config.NUMBA_NUM_THREADS)
