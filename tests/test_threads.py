@@ -3,7 +3,10 @@
 Each case starts a new interpreter (numba fixes its pool once per process) with a chosen
 environment. The wait policy is read back from GNU OpenMP itself: ``OMP_DISPLAY_ENV=VERBOSE``
 makes libgomp print the settings it started with, and ``OMP_WAIT_POLICY=PASSIVE`` shows there as
-``GOMP_SPINCOUNT = '0'`` (300,000 by default, 30 billion for ACTIVE).
+``GOMP_SPINCOUNT = '0'`` (300,000 by default, 30 billion for ACTIVE). With torch in the same
+process, which libgomp numba's pool runs on is read from the dynamic loader's own log
+(``LD_DEBUG=bindings``), and deconav's parked team from the OS's thread list (its threads are
+named ``deconav-omp``).
 """
 
 from __future__ import annotations
@@ -220,11 +223,14 @@ def test_torch_first_a_user_wait_setting_or_layer_wins(changes):
 
 
 @TWO_CORES
-def test_torch_first_numba_num_threads_1_is_numbas_one_thread_for_both():
-    # What the user asked for, with numba's own effect on the shared runtime: numba passes the
-    # count to omp_set_num_threads when its pool starts, and torch reads it back from there.
-    report, _ = _run_torch(_TORCH_FIRST, {"NUMBA_NUM_THREADS": "1"})
-    assert report["torch_threads_before"] == len(os.sched_getaffinity(0))
+@pytest.mark.parametrize("var", ["NUMBA_NUM_THREADS", "OMP_NUM_THREADS"])
+def test_torch_first_a_user_thread_count_of_1_is_one_thread_for_both(var):
+    # What the user asked for. NUMBA_NUM_THREADS: numba passes the count to omp_set_num_threads
+    # when its pool starts, and torch reads it back from the runtime they share (numba's own
+    # effect); OMP_NUM_THREADS: torch read it at its import, deconav applies it to numba.
+    report, _ = _run_torch(_TORCH_FIRST, {var: "1"})
+    cpus = len(os.sched_getaffinity(0))
+    assert report["torch_threads_before"] == (cpus if var == "NUMBA_NUM_THREADS" else 1)
     assert (report["numba_threads"], report["torch_threads"]) == (1, 1)
 
 
