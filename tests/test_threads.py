@@ -223,15 +223,21 @@ def test_torch_first_a_user_wait_setting_or_layer_wins(changes):
 
 
 @TWO_CORES
-@pytest.mark.parametrize("var", ["NUMBA_NUM_THREADS", "OMP_NUM_THREADS"])
-def test_torch_first_a_user_thread_count_of_1_is_one_thread_for_both(var):
-    # What the user asked for. NUMBA_NUM_THREADS: numba passes the count to omp_set_num_threads
-    # when its pool starts, and torch reads it back from the runtime they share (numba's own
-    # effect); OMP_NUM_THREADS: torch read it at its import, deconav applies it to numba.
-    report, _ = _run_torch(_TORCH_FIRST, {var: "1"})
-    cpus = len(os.sched_getaffinity(0))
-    assert report["torch_threads_before"] == (cpus if var == "NUMBA_NUM_THREADS" else 1)
-    assert (report["numba_threads"], report["torch_threads"]) == (1, 1)
+@pytest.mark.parametrize(
+    "changes,first,numba_threads",
+    [
+        # numba passes its count to omp_set_num_threads when its pool starts, and torch reads
+        # it back from the runtime they share: numba's own effect, what that user gets.
+        ({"NUMBA_NUM_THREADS": "1"}, "import torch", 1),
+        # torch read it at its import; deconav gives numba the same and keeps torch's.
+        ({"OMP_NUM_THREADS": "1"}, "import torch", 1),
+        # torch's own setting survives numba's pool start (it set torch to all cores before).
+        ({}, "import torch; torch.set_num_threads(1)", 2),
+    ],
+)
+def test_torch_first_a_user_thread_count_wins(changes, first, numba_threads):
+    report, _ = _run_torch((first, "import deconav.sim"), changes)
+    assert (report["numba_threads"], report["torch_threads"]) == (numba_threads, 1)
 
 
 def test_torch_first_a_pool_started_before_deconav_is_left_alone():

@@ -39,6 +39,10 @@ anything of deconav starts the pool:
   threads as CPUs in that runtime and keeps it, asleep: from then on every team of two or more
   threads (numba's, torch's) waits that way, and torch keeps its thread count. Idle, it costs
   the parked threads (no CPU). Other OpenMP runtimes (LLVM's, Intel's) are left as they are;
+- the thread count of a runtime loaded before (torch's): numba's pool start passes numba's
+  count to ``omp_set_num_threads``, which put torch back at every core after the user had set
+  it (``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``); deconav sets it back to what it was
+  (numba gives its own count with every parallel call and keeps it);
 - ``OMP_NUM_THREADS`` (numba reads only ``NUMBA_NUM_THREADS``): if only it is set, the
   simulator uses that many threads (at most numba's pool) on the importing thread.
 
@@ -186,20 +190,28 @@ def configure_thread_pool(environ: MutableMapping[str, str] | None = None) -> di
             policy in while the pool starts (``os.environ``; another mapping only in tests).
 
     Returns what was applied: ``{"wait_policy": "PASSIVE" | "throttled" | None, "threads": ...,
-    "runtime": ..., "throttle_team": ...}``; ``runtime`` is the OpenMP runtime loaded before
-    deconav (its file), ``throttle_team`` the size of the parked team. None where the user's
-    setting (or an already started pool, or a layer without OpenMP) was kept.
+    "runtime": ..., "throttle_team": ..., "runtime_threads": ...}``; ``runtime`` is the OpenMP
+    runtime loaded before deconav (its file), ``throttle_team`` the size of the parked team,
+    ``runtime_threads`` that runtime's thread count (torch's), restored after numba's pool
+    started. None where the user's setting (or an already started pool, or a layer without
+    OpenMP) was kept.
     """
     if applied:
         return applied
     env = os.environ if environ is None else environ
     result: dict[str, Any] = {"wait_policy": None, "threads": None, "runtime": None}
-    result["throttle_team"] = None
+    result.update(throttle_team=None, runtime_threads=None)
     if not _numba_parallel._is_initialized:
         set_wait = not any(v in env for v in _USER_WAIT)
         runtime = loaded_openmp()
+        # numba's pool start sets the count of a runtime it shares (torch's) to its own.
+        keep = runtime is not None and "NUMBA_NUM_THREADS" not in env
+        kept = ctypes.CDLL(None).omp_get_max_threads() if keep else None
         _start_pool(env, set_wait)
         result["runtime"] = runtime
+        if kept is not None and numba.threading_layer() == "omp":
+            ctypes.CDLL(None).omp_set_num_threads(kept)  # numba passes its count per call
+            result["runtime_threads"] = kept
         if set_wait and numba.threading_layer() == "omp":
             if runtime is None:
                 result["wait_policy"] = WAIT_POLICY
