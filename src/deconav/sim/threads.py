@@ -42,7 +42,7 @@ anything of deconav starts the pool:
 - the thread count of a runtime loaded before (torch's): numba's pool start passes numba's
   count to ``omp_set_num_threads``, which put torch back at every core after the user had set
   it (``OMP_NUM_THREADS=1``, ``torch.set_num_threads(1)``); deconav sets it back to what it was
-  (numba gives its own count with every parallel call and keeps it);
+  unless ``NUMBA_NUM_THREADS`` is set (numba gives its own count with every parallel call);
 - ``OMP_NUM_THREADS`` (numba reads only ``NUMBA_NUM_THREADS``): if only it is set, the
   simulator uses that many threads (at most numba's pool) on the importing thread.
 
