@@ -24,13 +24,17 @@ OUTCOME_NAMES = {SUCCESS: "success", COLLISION: "collision", TIMEOUT: "timeout"}
 OUTCOME_CODES = {v: k for k, v in OUTCOME_NAMES.items()}
 
 
-def _astar(core):
-    return PlannerController(core, AStarPlanner(core.world.grid, core.world.robot.collision_radius))
+def _astar(replan: bool, known_plan: bool):
+    """A factory of A* + tracker controllers (replanning or planning once), planning on the
+    known plan or on the simulator's map."""
 
+    def make(core):
+        grid = core.scenario.known_plan if known_plan else core.world.grid
+        planner = AStarPlanner(grid, core.world.robot.collision_radius)
+        controller = ReplanningController if replan else PlannerController
+        return controller(core, planner, known_plan=known_plan)
 
-def _astar_replan(core):
-    planner = AStarPlanner(core.world.grid, core.world.robot.collision_radius)
-    return ReplanningController(core, planner)
+    return make
 
 
 def _ompl(algorithm: str):
@@ -48,13 +52,20 @@ def _ompl(algorithm: str):
 
 CONTROLLERS = {
     "goal-seeker": GoalSeeker,
-    "astar": _astar,
-    "astar-replan": _astar_replan,
+    "astar": _astar(replan=False, known_plan=False),
+    "astar-replan": _astar(replan=True, known_plan=False),
+    "astar-known-plan": _astar(replan=False, known_plan=True),
+    "astar-replan-known-plan": _astar(replan=True, known_plan=True),
     "predictive": PredictiveController,
     "rrt": _ompl("rrt"),
     "rrt-connect": _ompl("rrt-connect"),
     "rrt-star": _ompl("rrt-star"),
 }
+"""Controllers by name. ``astar`` and ``astar-replan`` plan on the simulator's map (on a site
+scenario the true map, clutter included: an oracle of what no robot is told); the
+``-known-plan`` ones plan on ``Scenario.known_plan`` (walls, columns, doors) and see clutter and
+movers only through the lidar (docs/sites.md). Where the known plan is the map (every scenario
+without clutter), ``astar-replan-known-plan`` drives as ``astar-replan``."""
 
 
 SHIELD_OPTIONS = {"horizon": (int, 1, 1000), "beam": (int, 1, 100_000),

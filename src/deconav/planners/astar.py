@@ -174,14 +174,14 @@ class AStarPlanner:
         goal: tuple[float, float],
         detour_tolerance: float | None = None,
         obstacles: np.ndarray | None = None,
-        obstacle_radius: float = 0.0,
+        obstacle_radius: float | np.ndarray = 0.0,
     ) -> np.ndarray | None:
         """Waypoints ``(k, 2)`` in metres from start to goal, or None if the goal is unreachable.
 
         ``detour_tolerance`` overrides the planner's (``math.inf``: the widest margin that has a
         path, as a recovery when the robot cannot thread a tight gap). ``obstacles`` are extra
-        obstacle points (m), e.g. lidar hits, each taken as a disc of ``obstacle_radius`` and
-        inflated like the map (a costmap's obstacle layer).
+        obstacle points (m), e.g. lidar hits, each taken as a disc of ``obstacle_radius`` (one
+        for all, or one per point) and inflated like the map (a costmap's obstacle layer).
 
         A start or goal inside the inflation (but not in an obstacle) is let out: the disc of
         cells around it up to the inflation radius is searched as free.
@@ -216,13 +216,14 @@ class AStarPlanner:
         pts[-1] = goal
         return pts
 
-    def _discs(self, points: np.ndarray, radius: float) -> np.ndarray:
-        """Cells whose centre is within ``radius`` of any of ``points``."""
+    def _discs(self, points: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
+        """Cells whose centre is within ``radius`` (one, or one per point) of any of ``points``."""
         g = self.grid
         out = np.zeros(g.shape, dtype=bool)
-        k = int(math.ceil(radius / g.resolution))
+        radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(points),))
         rows, cols = g.world_to_cell(points[:, 0], points[:, 1])
-        for r, c, (x, y) in zip(rows, cols, points, strict=True):
+        for r, c, (x, y), radius in zip(rows, cols, points, radii, strict=True):
+            k = int(math.ceil(radius / g.resolution))
             r0, r1 = max(0, r - k), min(g.shape[0], r + k + 1)
             c0, c1 = max(0, c - k), min(g.shape[1], c + k + 1)
             if r0 >= r1 or c0 >= c1:

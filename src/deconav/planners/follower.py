@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import NavCore
+from deconav.planners.lidar import ScanObstacles, believed_map
 
 
 class PurePursuit:
@@ -137,21 +138,25 @@ class SafeTracker:
         """Extra obstacle points (m), e.g. lidar hits of moving obstacles, checked with the map."""
         self.obstacle_velocity = np.zeros((0, 2))
         """Their estimated velocities (m/s): arcs are checked against where they will be."""
-        self.obstacle_margin = 0.0
-        """How far (m) an obstacle may reach beyond each of its points."""
+        self.obstacle_margin: float | np.ndarray = 0.0
+        """How far (m) an obstacle may reach beyond each of its points (one, or one per point)."""
+        self.static_map = core.sim
+        """What the arcs are checked against as static (``static_clearance(x, y)``): the
+        simulator's own map, or a :class:`~deconav.planners.lidar.StaticMap` of the known plan."""
 
     def clearance_at(self, pts: np.ndarray, times: np.ndarray | None = None) -> np.ndarray:
         """Distance to the nearest static obstacle or extra obstacle point, for points ``(..., 2)``,
-        read from the simulator's own clearance field (so "safe" here is safe there). With
+        read from the believed map's clearance field (on the simulator's own map, "safe" here is
+        safe there; on the known plan, clutter is only among the extra points). With
         ``times`` (arcs ``(n, len(times), 2)``), extra obstacles move on at their velocities."""
-        d = self.core.sim.static_clearance(pts[..., 0], pts[..., 1])
+        d = self.static_map.static_clearance(pts[..., 0], pts[..., 1])
         if len(self.obstacles):
             if times is None:
                 diff = pts[..., None, :] - self.obstacles
             else:
                 moved = self.obstacles + self.obstacle_velocity * times[:, None, None]
                 diff = pts[:, :, None, :] - moved[None]
-            d = np.minimum(d, np.sqrt((diff**2).sum(-1)).min(-1) - self.obstacle_margin)
+            d = np.minimum(d, (np.sqrt((diff**2).sum(-1)) - self.obstacle_margin).min(-1))
         return d
 
     def _executable(self, v: float, w: float) -> np.ndarray:
@@ -213,21 +218,57 @@ class PlannerController:
     turns cannot line up with), it replans from where it is with the planner's widest margin,
     as Nav2's recovery behaviours do.
 
+    On the true map (``known_plan=False``, today's ``astar``) the tracker checks its arcs
+    against the simulator's map only: it knows every static obstacle and is blind to movers.
+    On the known plan (``astar-known-plan``) the planner's grid is the plan (walls, columns,
+    doors), the tracker checks its arcs against the plan and against the lidar returns the plan
+    does not explain (clutter, people; :class:`~deconav.planners.lidar.ScanObstacles`), and the
+    recovery replan marks those returns as obstacles (else it would plan the same path into the
+    same pallet).
+
     Args:
         core: the env's NavCore (the planner reads its map and robot).
-        planner: a :class:`~deconav.planners.base.PathPlanner`.
+        planner: a :class:`~deconav.planners.base.PathPlanner`; on the known plan one that
+            takes ``obstacles`` and ``obstacle_radius`` (``AStarPlanner``), built on
+            ``core.scenario.known_plan``.
         lookahead: pure-pursuit look-ahead (m).
         stuck_steps: steps without 1 cm of motion before the recovery replan (more than a
             half turn on the spot takes).
+        known_plan: whether the controller believes the known plan (True) or the true map.
+        obstacle_radius: how far beyond a lidar return an obstacle is assumed to reach (m): a
+            moving disc is seen by few beams, so its surface between them is nearer than the
+            returns.
+        still_radius: the same for returns that stand still, on the known plan only: clutter
+            is seen close up by many beams, and the moving obstacles' reach would close the
+            site's 0.7 m passages (on the true map every return is a moving obstacle's).
+        still_speed: blobs slower than this (m/s) stand still.
     """
 
-    def __init__(self, core: NavCore, planner, lookahead: float = 0.3, stuck_steps: int = 25):
+    def __init__(
+        self,
+        core: NavCore,
+        planner,
+        lookahead: float = 0.3,
+        stuck_steps: int = 25,
+        known_plan: bool = False,
+        obstacle_radius: float = 0.2,
+        still_radius: float = 0.1,
+        still_speed: float = 0.05,
+    ):
         self.core = core
         self.planner = planner
-        self.name = planner.name
+        self.name = f"{planner.name}-known-plan" if known_plan else planner.name
         self.tracker = SafeTracker(core, lookahead)
+        self.tracker.static_map = believed_map(core, known_plan)
         self.follower = self.tracker.pursuit
         self.stuck_steps = stuck_steps
+        self.known_plan = known_plan
+        self.obstacle_radius = obstacle_radius
+        self.still_radius, self.still_speed = still_radius, still_speed
+        self.reach = np.zeros(0)
+        """How far (m) each of this step's obstacle points reaches."""
+        self.scan = ScanObstacles(core, self.tracker.static_map) if known_plan else None
+        """The lidar returns off the believed map, when the controller looks at them."""
         self.path: np.ndarray | None = None
         self.paths: list[np.ndarray] = []
         """Every path of the episode: the first plan and each replan (for pictures)."""
@@ -241,7 +282,21 @@ class PlannerController:
         self._goal = np.asarray(goal[:2], dtype=float)
         self._anchor, self._still, self.replans = np.asarray(pose[:2], dtype=float), 0, 0
         self.paths = []
+        if self.scan is not None:
+            self.scan.reset()
+        self._see(np.zeros((0, 2)))
         self._set_path(self.planner.plan((pose[0], pose[1]), (goal[0], goal[1])))
+
+    def _see(self, obstacles: np.ndarray) -> None:
+        """Give the tracker this step's obstacle points, their velocities and reach."""
+        vel = self.scan.velocities(obstacles) if self.scan is not None else np.zeros_like(obstacles)
+        self.reach = np.full(len(obstacles), self.obstacle_radius)
+        if self.known_plan:
+            still = np.hypot(*vel.T) < self.still_speed
+            self.reach[still] = self.still_radius
+        self.tracker.obstacles, self.tracker.obstacle_velocity = obstacles, vel
+        # The tracker keeps its arcs clear of the hits, less half the reach they stand for.
+        self.tracker.obstacle_margin = 0.5 * self.reach
 
     def _set_path(self, path: np.ndarray | None) -> None:
         self.path = path
@@ -251,15 +306,25 @@ class PlannerController:
 
     def _recover(self, pose: np.ndarray) -> None:
         start, goal = (pose[0], pose[1]), (self._goal[0], self._goal[1])
-        path = self.planner.plan(start, goal, detour_tolerance=math.inf)
+        if not self.known_plan:
+            path = self.planner.plan(start, goal, detour_tolerance=math.inf)
+        else:
+            path = self.planner.plan(start, goal, detour_tolerance=math.inf,
+                                     obstacles=self.tracker.obstacles,
+                                     obstacle_radius=self.reach)  # fmt: skip
         if path is not None:
             self.replans += 1
             self._set_path(path)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        if self.scan is not None:
+            self._see(self.scan.hits(info["pose"]))
+        return self._steer(info["pose"])
+
+    def _steer(self, pose: np.ndarray) -> Any:
+        """The tracker's action along the path (a recovery replan first if stuck)."""
         if self.path is None:  # no path: stay put (the episode times out, honestly)
             return to_action(self.core, 0.0, 0.0)
-        pose = info["pose"]
         if math.dist(pose[:2], self._anchor) > 0.01:
             self._anchor, self._still = np.asarray(pose[:2], dtype=float), 0
         else:

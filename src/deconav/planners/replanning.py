@@ -9,20 +9,27 @@ when something is in the way at close range.
 
     scan --> hits off the static map --> costmap --> A* --> path --> safe pure pursuit --> (v, w)
 
-The planner sees the map (it is a map-based method) and the current scan; it does not know the
-obstacles' velocities, so a worker walking into a stopped robot still hits it: such collisions are
-reported as they happen.
+The static map is the simulator's own (``astar-replan``: on a site scenario the clutter is part
+of it, which no robot is told) or the scenario's known plan (``astar-replan-known-plan``: walls,
+columns and doors; pallets, scaffolds and dropped material are hits like the workers, seen only
+when the lidar reaches them, and a path planned through one is replanned when it comes into
+view; returns that stand still reach less far than moving ones, see
+:class:`~deconav.planners.follower.PlannerController`). On a scenario without clutter the two
+plan on the same map and see the same returns.
+
+The planner does not know the obstacles' velocities, so a worker walking into a stopped robot
+still hits it: such collisions are reported as they happen.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from deconav.envs.core import NavCore
 from deconav.planners.follower import PlannerController, to_action
+from deconav.planners.lidar import ScanObstacles
 
 
 class ReplanningController(PlannerController):
@@ -30,13 +37,15 @@ class ReplanningController(PlannerController):
 
     Args:
         core: the env's NavCore (map, robot, lidar).
-        planner: has ``plan(start, goal, obstacles=..., obstacle_radius=...)`` (``AStarPlanner``).
+        planner: has ``plan(start, goal, obstacles=..., obstacle_radius=...)`` (``AStarPlanner``),
+            on ``core.scenario.known_plan`` when ``known_plan``.
         replan_period: steps between replans (5 steps = 1 s at the scenarios' 0.2 s period).
         lookahead: pure-pursuit look-ahead (m).
         obstacle_radius: how far beyond a hit point an obstacle is assumed to reach (m): a moving
             disc is seen by few beams, so its surface between them is nearer than the hits.
         static_tolerance: hits within this distance (m) of the static map are the map itself.
         blocked_ahead: an obstacle within this distance (m) along the path triggers a replan.
+        known_plan: the static map is the scenario's known plan (True) or the simulator's map.
     """
 
     def __init__(
@@ -48,42 +57,29 @@ class ReplanningController(PlannerController):
         obstacle_radius: float = 0.2,
         static_tolerance: float = 0.06,
         blocked_ahead: float = 1.5,
+        known_plan: bool = False,
     ):
-        super().__init__(core, planner, lookahead)
-        self.name = f"{planner.name}-replan"
+        super().__init__(core, planner, lookahead, known_plan=known_plan,
+                         obstacle_radius=obstacle_radius)  # fmt: skip
+        self.name = f"{planner.name}-replan" + ("-known-plan" if known_plan else "")
         self.replan_period = replan_period
-        self.obstacle_radius = obstacle_radius
-        self.static_tolerance = static_tolerance
         self.blocked_ahead = blocked_ahead
-        # The tracker keeps its arcs clear of the hits, less half the reach they stand for.
-        self.tracker.obstacle_margin = obstacle_radius * 0.5
-        lidar = core.world.lidar
-        self._cos, self._sin = np.cos(lidar.offsets), np.sin(lidar.offsets)
-        self._range_max = lidar.range_max
-        self.dt = core.world.episode.dt
-        self.blob_gap = 0.2
-        self.max_speed = 0.6
-        self._prev_centroids = np.zeros((0, 2))
+        self.scan = ScanObstacles(core, self.tracker.static_map, static_tolerance)
+        self.dt = self.scan.dt
         self._since_plan = 0
 
     def reset(self, info: dict[str, Any]) -> None:
         super().reset(info)
-        self.tracker.obstacles = np.zeros((0, 2))
-        self.tracker.obstacle_velocity = np.zeros((0, 2))
-        self._prev_centroids = np.zeros((0, 2))
         self._since_plan = 0
 
     def hits(self, pose: np.ndarray) -> np.ndarray:
-        """World points ``(k, 2)`` of the current scan's returns that the static map does not explain."""
-        ranges = self.core.sim.ranges[0].astype(np.float64)
-        x, y, th = pose
-        c, s = math.cos(th), math.sin(th)
-        ret = ranges < self._range_max * 0.999
-        d = ranges[ret]
-        bc, bs = self._cos[ret], self._sin[ret]
-        pts = np.c_[x + d * (c * bc - s * bs), y + d * (s * bc + c * bs)]
-        static = self.core.sim.static_clearance(pts[:, 0], pts[:, 1])
-        return pts[static > self.static_tolerance]
+        """World points ``(k, 2)`` of the current scan's returns that the static map does not
+        explain (:meth:`ScanObstacles.hits`)."""
+        return self.scan.hits(pose)
+
+    def velocities(self, hits: np.ndarray) -> np.ndarray:
+        """Per-hit velocity estimates (m/s), :meth:`ScanObstacles.velocities`."""
+        return self.scan.velocities(hits)
 
     def _path_blocked(self, pose: np.ndarray, obstacles: np.ndarray) -> bool:
         """Whether an obstacle lies on the next ``blocked_ahead`` metres of the path."""
@@ -96,52 +92,22 @@ class ReplanningController(PlannerController):
                               for k in range(len(seg))] + [p[-1:]])  # fmt: skip
         along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]
         pts = pts[along <= self.blocked_ahead]
-        gap = np.hypot(*(pts[:, None, :] - obstacles[None]).transpose(2, 0, 1)).min()
-        return bool(gap < self.tracker.collision_radius + self.obstacle_radius)
-
-    def velocities(self, hits: np.ndarray) -> np.ndarray:
-        """Per-hit velocity estimates (m/s): hits are grouped into blobs (one per obstacle),
-        each blob's centroid is matched to the nearest centroid of the previous scan."""
-        vel = np.zeros_like(hits)
-        if not len(hits):
-            self._prev_centroids = np.zeros((0, 2))
-            return vel
-        # Single-linkage blobs: hits within blob_gap of each other belong to one obstacle.
-        label = np.arange(len(hits))
-        near = np.hypot(*(hits[:, None] - hits[None]).transpose(2, 0, 1)) < self.blob_gap
-        for _ in range(len(hits)):
-            new = np.where(near, label[None, :], len(hits)).min(axis=1)
-            if (new == label).all():
-                break
-            label = new
-        blobs = np.unique(label)
-        centroids = np.array([hits[label == b].mean(axis=0) for b in blobs])
-        prev = self._prev_centroids
-        if len(prev):
-            dist = np.hypot(*(centroids[:, None] - prev[None]).transpose(2, 0, 1))
-            j = dist.argmin(axis=1)
-            ok = dist[np.arange(len(blobs)), j] < self.max_speed * self.dt
-            for b, bv in zip(blobs, (centroids - prev[j]) / self.dt, strict=True):
-                if ok[blobs == b][0]:
-                    vel[label == b] = bv
-        self._prev_centroids = centroids
-        return vel
+        gap = (np.hypot(*(pts[:, None, :] - obstacles[None]).transpose(2, 0, 1)) - self.reach).min()
+        return bool(gap < self.tracker.collision_radius)
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         pose = info["pose"]
-        obstacles = self.hits(pose)
-        # The tracker checks its arcs against where the hits will be.
-        self.tracker.obstacles = obstacles
-        self.tracker.obstacle_velocity = self.velocities(obstacles)
+        obstacles = self.scan.hits(pose)
+        self._see(obstacles)  # the tracker checks its arcs against where the hits will be
         self._since_plan += 1
         if self._since_plan >= self.replan_period or self._path_blocked(pose, obstacles):
             self._since_plan = 0
             path = self.planner.plan(
                 (pose[0], pose[1]), (self._goal[0], self._goal[1]),
-                obstacles=obstacles, obstacle_radius=self.obstacle_radius,
+                obstacles=obstacles, obstacle_radius=self.reach,
             )  # fmt: skip
             if path is not None:
                 self._set_path(path)
         if self.path is None:
             return to_action(self.core, 0.0, 0.0)
-        return super().act(obs, info)
+        return self._steer(pose)
