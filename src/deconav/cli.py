@@ -244,8 +244,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise DecoNavError(f"--profile {profile}: unknown; use one of {', '.join(PROFILES)}")
     out = args.out or f"out/reproduce-{profile}"
     check_output(out, directory=True)
+    if args.generalist is not None:
+        from deconav.evaluation.reproduce import check_generalist
+
+        check_generalist(args.generalist)  # before any cluster is contacted
     with _backend(args) as backend:
-        reproduce(profile, out, backend=backend)
+        reproduce(profile, out, backend=backend, generalist=args.generalist)
     return 0
 
 
@@ -544,6 +548,11 @@ def _add_experiment_commands(sub) -> None:
     rp.add_argument("--profile", default="full", help="full (default), quick or smoke (CI)")
     rp.add_argument(
         "--out", type=output_dir_arg, help="output directory (default out/reproduce-PROFILE)"
+    )
+    rp.add_argument(
+        "--generalist",
+        help="model directory of the generalisation section's policy (default "
+        "models/sites/generalist when the checkout has it)",
     )
     _add_backend_arguments(rp, "parallel jobs of the local backend (default 2)")
     rp.set_defaults(func=_cmd_reproduce)

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from deconav.envs.sites import HELD_OUT_SEED
+
 PAPER_TABLE_I = {"PPO-S": 94.0, "DDPG": 80.0, "A*": 66.0, "RRT": 42.0}
 """The paper's Table I: success (%) over 50 trials on static environment 2."""
 
@@ -43,6 +45,59 @@ def shipped_models(scenario: str):
             yield name, f"shipped-{name}", path
 
 
+@dataclass(frozen=True)
+class HeldOut:
+    """One scenario of the generalisation suite (issue 23's bars).
+
+    Args:
+        scenario: built-in scenario name.
+        bar: the success rate the generalist must reach there.
+        what: what the scenario asks of a policy trained on generated floors only.
+    """
+
+    scenario: str
+    bar: float
+    what: str
+
+
+GENERALISATION_SUITE = (
+    HeldOut("site-static", 0.95, "unseen generated floors"),
+    HeldOut("site-dynamic", 0.85, "unseen floors with workers, carts, dropped material"),
+    HeldOut("env1-static", 0.95, "the paper's room 1, zero-shot"),
+    HeldOut("env2-static", 0.95, "the paper's room 2, zero-shot"),
+    HeldOut("env1-dynamic", 0.85, "room 1 with moving obstacles, zero-shot"),
+    HeldOut("env2-dynamic", 0.80, "room 2 with moving obstacles, zero-shot"),
+    HeldOut("floor20-far", 0.90, "the 20 m floor plan, start and goal >= 10 m apart"),
+)
+"""The held-out suite of the generalisation bars: every method runs the same episodes of each
+scenario, seeds ``GENERALISATION_SEED .. + episodes - 1`` (held-out layouts on the sites; the
+generalist never trained on the others at all)."""
+
+GENERALISATION_SEED = HELD_OUT_SEED
+"""The suite's first episode seed, on every scenario of it."""
+
+GENERALISATION_METHODS = (
+    "generalist", "astar-known-plan", "astar", "astar-replan-known-plan", "astar-replan",
+)  # fmt: skip
+"""The rows: the generalist model, then A* with the tracker and replanning A*, each planning on
+the known plan (the honest baselines) and on the true map (an oracle of the clutter)."""
+
+GENERALISATION_LABEL = {
+    "generalist": "generalist policy",
+    "astar-known-plan": "A* + tracker, known plan",
+    "astar": "A* + tracker, true map",
+    "astar-replan-known-plan": "replanning A*, known plan",
+    "astar-replan": "replanning A*, true map",
+}
+"""How the generalisation section names its rows."""
+
+BASELINE = "astar-replan-known-plan"
+"""The method the generalist is held against: what a robot with the plan and a lidar runs."""
+
+GENERALIST_MODEL = Path(__file__).resolve().parents[3] / "models" / "sites" / "generalist"
+"""Where the checkout ships the generalist (``--generalist DIR`` evaluates another model)."""
+
+
 PICTURES = {
     "env2-static": ("ppo-s", "ppo-sca", "ddpg", "astar", "rrt-connect", "rrt-star", "rrt"),
     "env1-dynamic": ("ppo-sa", "astar-replan"),
@@ -63,6 +118,7 @@ class Profile:
         eval_every: steps between the periodic evaluations that make the curves.
         eval_episodes: episodes of each periodic evaluation.
         overrides: extra ``--set`` fields per (scenario, algo) pattern (``fnmatch``: ``ppo*``).
+        held_out_episodes: episodes per method and scenario of the generalisation suite.
     """
 
     name: str
@@ -74,6 +130,7 @@ class Profile:
     eval_every: int
     eval_episodes: int
     overrides: dict[tuple[str, str], tuple[str, ...]] = field(default_factory=dict)
+    held_out_episodes: int = 1000
 
 
 # On env2, every PPO variant gets the geodesic path hint, a constant learning rate and a smaller
@@ -88,7 +145,7 @@ PROFILES = {
          "env2-dynamic": 3_000_000},
         {"env1-static": 300_000, "env2-static": 300_000},
         episodes=1000, table_episodes=50, eval_every=100_000, eval_episodes=100,
-        overrides={("env2-*", "ppo*"): _ENV2_BEST},
+        overrides={("env2-*", "ppo*"): _ENV2_BEST}, held_out_episodes=1000,
     ),
     "quick": Profile(
         "quick", (0, 1, 2),
@@ -96,7 +153,7 @@ PROFILES = {
          "env2-dynamic": 150_000},
         {"env1-static": 20_000, "env2-static": 20_000},
         episodes=200, table_episodes=50, eval_every=25_000, eval_episodes=50,
-        overrides={("env2-*", "ppo*"): _ENV2_BEST},
+        overrides={("env2-*", "ppo*"): _ENV2_BEST}, held_out_episodes=20,
     ),
     "smoke": Profile(
         "smoke", (0,),
@@ -105,6 +162,7 @@ PROFILES = {
         episodes=4, table_episodes=3, eval_every=2048, eval_episodes=3,
         overrides={("*", "ppo*"): ("num_envs=8", "n_steps=64"),
                    ("*", "ddpg"): ("learning_starts=256", "num_envs=2", "log_every=200")},
+        held_out_episodes=2,
     ),
 }  # fmt: skip
 
@@ -120,6 +178,10 @@ class Layout:
 
     def eval_json(self, scenario: str, method: str, episodes: int) -> Path:
         return self.root / "evals" / scenario / f"{method}-{episodes}.json"
+
+    def held_out_json(self, scenario: str, method: str, episodes: int) -> Path:
+        """A method's evaluation on the generalisation suite (its own seeds, its own folder)."""
+        return self.root / "generalisation" / scenario / f"{method}-{episodes}.json"
 
     def picture(self, scenario: str, method: str) -> Path:
         return self.root / "pictures" / f"{scenario}-{method}.png"

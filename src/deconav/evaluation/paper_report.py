@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from deconav.evaluation.curves import Curve, aggregate, plot_curves
+from deconav.evaluation.generalisation_report import generalisation_section
 from deconav.evaluation.paper_plan import (
     LABEL,
     PAPER_TABLE_I,
@@ -133,8 +134,9 @@ class _Report:
         return method
 
 
-def write_paper_report(profile: Profile, layout: Layout) -> Path:
-    """Write ``layout.root/report.md`` and its figures; returns the report's path."""
+def write_paper_report(profile: Profile, layout: Layout, generalist: Path | None = None) -> Path:
+    """Write ``layout.root/report.md`` and its figures; returns the report's path.
+    ``generalist``: the model directory of the generalisation section (None: not evaluated)."""
     r = _Report(profile, layout)
     lines = _header(r)
     lines += _fig8_9(r)
@@ -142,6 +144,8 @@ def write_paper_report(profile: Profile, layout: Layout) -> Path:
     lines += _fig11_12(r)
     lines += _table_i(r)
     lines += _dynamic(r)
+    shown = _shown(generalist) if generalist is not None else None
+    lines += generalisation_section(layout, profile.held_out_episodes, shown)
     lines += aggregate_section(r.res)
     lines += _every_evaluation(r)
     lines += _claims_held(r)  # after every section that checks a claim

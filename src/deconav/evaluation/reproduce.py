@@ -11,7 +11,11 @@ numbers it produced, and saved as ``DIR/jobs.sh`` for other backends):
   on both dynamic ones; a 50-episode suite on env2-static mirrors Table I;
 - evaluation of the shipped models that go beyond the paper on the dynamic scenes (obstacle
   tracks and the action lookahead in the observation; ``SHIPPED``), when the checkout has them;
-- one trajectory picture per method.
+- one trajectory picture per method;
+- the generalisation suite (issue 23, ``GENERALISATION_SUITE``): the generalist model (``--generalist
+  DIR``, default ``models/sites/generalist`` when the checkout has it), A* with the tracker and
+  replanning A*, each on the known plan and on the true map, on the same held-out episodes of
+  site-static, site-dynamic, the paper's four rooms and floor20-far.
 
 Profiles: ``full`` (the budgets our measurements need, hours), ``quick`` (same code path, fewer
 steps, under 15 minutes on 2 cores) and ``smoke`` (tiny budgets for CI: checks the report is
@@ -25,8 +29,13 @@ import time
 from fnmatch import fnmatch
 from pathlib import Path
 
-from deconav.evaluation.jobs import Backend, Job, as_shell, run_jobs
+from deconav.errors import DecoNavError
+from deconav.evaluation.jobs import Backend, Job, as_shell, eval_job, run_jobs
 from deconav.evaluation.paper_plan import (
+    GENERALISATION_METHODS,
+    GENERALISATION_SEED,
+    GENERALISATION_SUITE,
+    GENERALIST_MODEL,
     PICTURES,
     PLANNERS,
     PROFILES,
@@ -47,8 +56,9 @@ def _overrides(profile: Profile, scenario: str, algo: str) -> tuple[str, ...]:
     return tuple(sets)
 
 
-def build_jobs(profile: Profile, layout: Layout) -> list[Job]:
-    """Every job of the reproduction, in dependency order (training, then evaluations)."""
+def build_jobs(profile: Profile, layout: Layout, generalist: str | Path | None = None) -> list[Job]:
+    """Every job of the reproduction, in dependency order (training, then evaluations);
+    ``generalist``: the model directory of the generalisation rows (None: none evaluated)."""
     jobs: list[Job] = []
     for scenario, algos in TRAINING.items():
         for algo in algos:
@@ -82,7 +92,40 @@ def build_jobs(profile: Profile, layout: Layout) -> list[Job]:
             pic = layout.picture(scenario, method)
             argv = ("render", scenario, controller, "--seed", "1", "--out", str(pic))
             jobs.append(Job(f"picture/{scenario}/{method}", argv, str(pic.with_suffix(""))))
+    return jobs + generalisation_jobs(profile, layout, generalist)
+
+
+def generalisation_jobs(
+    profile: Profile, layout: Layout, generalist: str | Path | None = None
+) -> list[Job]:
+    """The generalisation suite's evaluations: every method on every scenario of
+    ``GENERALISATION_SUITE``, the same ``profile.held_out_episodes`` episodes from seed
+    ``GENERALISATION_SEED``; the generalist row only with a ``generalist`` model directory."""
+    jobs = []
+    episodes = profile.held_out_episodes
+    for held in GENERALISATION_SUITE:
+        for method in GENERALISATION_METHODS:
+            controller = method if method != "generalist" else generalist
+            if controller is None:
+                continue
+            result = layout.held_out_json(held.scenario, method, episodes)
+            name = f"generalisation/{held.scenario}/{method}/{episodes}"
+            jobs.append(eval_job(name, held.scenario, str(controller), episodes, result,
+                                 seed=GENERALISATION_SEED))  # fmt: skip
     return jobs
+
+
+def default_generalist() -> Path | None:
+    """The checkout's generalist model directory, if it has one."""
+    return GENERALIST_MODEL if (GENERALIST_MODEL / "model.pt").is_file() else None
+
+
+def check_generalist(path: str | Path) -> Path:
+    """``path`` if it is a model directory (``model.pt`` inside), else a one-line error."""
+    path = Path(path)
+    if not (path / "model.pt").is_file():
+        raise DecoNavError(f"--generalist {path}: not a model directory (no model.pt in it)")
+    return path
 
 
 def _suites(profile: Profile, scenario: str) -> tuple[int, ...]:
@@ -106,14 +149,22 @@ def _methods(profile: Profile, layout: Layout):
 
 
 def reproduce(
-    profile_name: str, out: str | Path, workers: int = 2, echo=print, backend: Backend | None = None
+    profile_name: str,
+    out: str | Path,
+    workers: int = 2,
+    echo=print,
+    backend: Backend | None = None,
+    generalist: str | Path | None = None,
 ) -> Path:
     """Run (or reuse) every job of the profile and write ``out/report.md``, on ``backend``
-    (default: ``workers`` local processes; ``backends.make_backend`` gives the others)."""
+    (default: ``workers`` local processes; ``backends.make_backend`` gives the others).
+    ``generalist``: the model directory of the generalisation section (None: the checkout's
+    ``models/sites/generalist`` if it has one, else the section has the planners only)."""
     profile = PROFILES[profile_name]
+    generalist = check_generalist(generalist) if generalist is not None else default_generalist()
     layout = Layout(Path(out))
     layout.root.mkdir(parents=True, exist_ok=True)
-    jobs = build_jobs(profile, layout)
+    jobs = build_jobs(profile, layout, generalist)
     workers = backend.slots if backend is not None else workers
     (layout.root / "jobs.sh").write_text(as_shell(jobs))
     echo(f"{len(jobs)} jobs ({profile.name} profile), {workers} at a time; list in "
@@ -125,6 +176,6 @@ def reproduce(
     previous = json.loads(timing.read_text()) if timing.is_file() else {"sessions": []}
     previous["sessions"].append({"profile": profile.name, "wall_time_s": wall, "workers": workers})
     timing.write_text(json.dumps(previous, indent=1))
-    report = write_paper_report(profile, layout)
+    report = write_paper_report(profile, layout, generalist)
     echo(f"{report}: written ({wall:.0f} s this session)")
     return report

@@ -238,10 +238,11 @@ class PlannerController:
         obstacle_radius: how far beyond a lidar return an obstacle is assumed to reach (m): a
             moving disc is seen by few beams, so its surface between them is nearer than the
             returns.
-        still_radius: the same for returns that stand still, on the known plan only: clutter
-            is seen close up by many beams, and the moving obstacles' reach would close the
-            site's 0.7 m passages (on the true map every return is a moving obstacle's).
-        still_speed: blobs slower than this (m/s) stand still.
+        near_radius: on the known plan, the reach of a return close by: a return's reach is
+            half the gap between beams at its range, from ``near_radius`` up to
+            ``obstacle_radius`` (clutter seen close up is seen by many beams, and the moving
+            obstacles' reach would close the site's 0.7 m passages; on the true map every
+            return is a moving obstacle's and reaches ``obstacle_radius``).
     """
 
     def __init__(
@@ -252,8 +253,7 @@ class PlannerController:
         stuck_steps: int = 25,
         known_plan: bool = False,
         obstacle_radius: float = 0.2,
-        still_radius: float = 0.1,
-        still_speed: float = 0.05,
+        near_radius: float = 0.1,
     ):
         self.core = core
         self.planner = planner
@@ -264,7 +264,9 @@ class PlannerController:
         self.stuck_steps = stuck_steps
         self.known_plan = known_plan
         self.obstacle_radius = obstacle_radius
-        self.still_radius, self.still_speed = still_radius, still_speed
+        self.near_radius = near_radius
+        offsets = core.world.lidar.offsets
+        self._beam_gap = float(abs(offsets[1] - offsets[0])) if len(offsets) > 1 else math.pi
         self.reach = np.zeros(0)
         """How far (m) each of this step's obstacle points reaches."""
         self.scan = ScanObstacles(core, self.tracker.static_map) if known_plan else None
@@ -284,16 +286,16 @@ class PlannerController:
         self.paths = []
         if self.scan is not None:
             self.scan.reset()
-        self._see(np.zeros((0, 2)))
+        self._see(np.zeros((0, 2)), pose)
         self._set_path(self.planner.plan((pose[0], pose[1]), (goal[0], goal[1])))
 
-    def _see(self, obstacles: np.ndarray) -> None:
+    def _see(self, obstacles: np.ndarray, pose: np.ndarray) -> None:
         """Give the tracker this step's obstacle points, their velocities and reach."""
         vel = self.scan.velocities(obstacles) if self.scan is not None else np.zeros_like(obstacles)
         self.reach = np.full(len(obstacles), self.obstacle_radius)
         if self.known_plan:
-            still = np.hypot(*vel.T) < self.still_speed
-            self.reach[still] = self.still_radius
+            gap = self._beam_gap * np.hypot(*(obstacles - pose[:2]).T)
+            self.reach = np.clip(0.5 * gap, self.near_radius, self.obstacle_radius)
         self.tracker.obstacles, self.tracker.obstacle_velocity = obstacles, vel
         # The tracker keeps its arcs clear of the hits, less half the reach they stand for.
         self.tracker.obstacle_margin = 0.5 * self.reach
@@ -318,7 +320,7 @@ class PlannerController:
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         if self.scan is not None:
-            self._see(self.scan.hits(info["pose"]))
+            self._see(self.scan.hits(info["pose"]), info["pose"])
         return self._steer(info["pose"])
 
     def _steer(self, pose: np.ndarray) -> Any:

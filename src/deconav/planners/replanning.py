@@ -13,7 +13,7 @@ The static map is the simulator's own (``astar-replan``: on a site scenario the 
 of it, which no robot is told) or the scenario's known plan (``astar-replan-known-plan``: walls,
 columns and doors; pallets, scaffolds and dropped material are hits like the workers, seen only
 when the lidar reaches them, and a path planned through one is replanned when it comes into
-view; returns that stand still reach less far than moving ones, see
+view; a return's reach there grows with its range, see
 :class:`~deconav.planners.follower.PlannerController`). On a scenario without clutter the two
 plan on the same map and see the same returns.
 
@@ -98,7 +98,7 @@ class ReplanningController(PlannerController):
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         pose = info["pose"]
         obstacles = self.scan.hits(pose)
-        self._see(obstacles)  # the tracker checks its arcs against where the hits will be
+        self._see(obstacles, pose)  # the tracker checks its arcs against where the hits will be
         self._since_plan += 1
         if self._since_plan >= self.replan_period or self._path_blocked(pose, obstacles):
             self._since_plan = 0
