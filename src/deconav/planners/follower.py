@@ -297,8 +297,10 @@ class PlannerController:
             gap = self._beam_gap * np.hypot(*(obstacles - pose[:2]).T)
             self.reach = np.clip(0.5 * gap, self.near_radius, self.obstacle_radius)
         self.tracker.obstacles, self.tracker.obstacle_velocity = obstacles, vel
-        # The tracker keeps its arcs clear of the hits, less half the reach they stand for.
-        self.tracker.obstacle_margin = 0.5 * self.reach
+        # The tracker keeps its arcs clear of the hits, less half the reach they stand for (a
+        # mover's hits move on with it); on the plan, less all of it: the corner of a bucket
+        # that the robot passes may lie between two beams as far as the reach.
+        self.tracker.obstacle_margin = self.reach if self.known_plan else 0.5 * self.reach
 
     def _set_path(self, path: np.ndarray | None) -> None:
         self.path = path
