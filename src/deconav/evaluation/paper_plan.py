@@ -153,7 +153,7 @@ PROFILES = {
          "env2-dynamic": 150_000},
         {"env1-static": 20_000, "env2-static": 20_000},
         episodes=200, table_episodes=50, eval_every=25_000, eval_episodes=50,
-        overrides={("env2-*", "ppo*"): _ENV2_BEST}, held_out_episodes=20,
+        overrides={("env2-*", "ppo*"): _ENV2_BEST}, held_out_episodes=10,
     ),
     "smoke": Profile(
         "smoke", (0,),
