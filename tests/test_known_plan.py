@@ -140,3 +140,20 @@ def test_on_a_static_scenario_the_known_plan_is_the_map():
                 for n in ("astar", "astar-known-plan")]  # fmt: skip
         np.testing.assert_array_equal(runs[0].trail, runs[1].trail)
         assert runs[0].outcome == runs[1].outcome == "success"
+
+
+def test_obstacle_discs_take_one_radius_per_point():
+    """The costmap's obstacle discs: each point's cells are those whose centre lies within its
+    own radius (counted by hand from the cell centres)."""
+    from deconav.planners.astar import AStarPlanner
+
+    grid = rasterize((-1.0, -1.0, 1.0, 1.0), 0.05, [])
+    planner = AStarPlanner(grid, collision_radius=0.1)
+    points, radii = np.array([[-0.5, -0.5], [0.4, 0.3]]), np.array([0.12, 0.31])
+    marked = planner._discs(points, radii)
+    X, Y = grid.cell_centers()
+    expect = np.zeros(grid.shape, dtype=bool)
+    for (x, y), r in zip(points, radii, strict=True):
+        expect |= (X - x) ** 2 + (Y - y) ** 2 < r**2
+    np.testing.assert_array_equal(marked, expect)
+    assert marked.sum() == expect.sum() > 0

@@ -222,15 +222,15 @@ class AStarPlanner:
         out = np.zeros(g.shape, dtype=bool)
         radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(points),))
         rows, cols = g.world_to_cell(points[:, 0], points[:, 1])
-        for r, c, (x, y), radius in zip(rows, cols, points, radii, strict=True):
-            k = int(math.ceil(radius / g.resolution))
+        for r, c, (x, y), reach in zip(rows, cols, points, radii, strict=True):
+            k = int(math.ceil(reach / g.resolution))
             r0, r1 = max(0, r - k), min(g.shape[0], r + k + 1)
             c0, c1 = max(0, c - k), min(g.shape[1], c + k + 1)
             if r0 >= r1 or c0 >= c1:
                 continue
             cy = g.origin[1] + (np.arange(r0, r1) + 0.5) * g.resolution
             cx = g.origin[0] + (np.arange(c0, c1) + 0.5) * g.resolution
-            out[r0:r1, c0:c1] |= (cy[:, None] - y) ** 2 + (cx[None, :] - x) ** 2 < radius**2
+            out[r0:r1, c0:c1] |= (cy[:, None] - y) ** 2 + (cx[None, :] - x) ** 2 < reach**2
         return out
 
     def _free_around(self, blocked: np.ndarray, r: int, c: int, inflation: float) -> None:
