@@ -29,9 +29,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from deconav.errors import ConfigError
+from deconav.sim.distance import feature_transform
 from deconav.sim.grid import OccupancyGrid, region_mask
 from deconav.sim.sites import CLUTTER_TAG, _check_ranges, layer_rng
 
@@ -127,9 +129,9 @@ class Plan:
     def __post_init__(self) -> None:
         g = self.grid
         occ = g.occupied
-        self.free_dist, idx = ndimage.distance_transform_edt(~occ, return_indices=True)
+        self.free_dist, nearest_r, nearest_c = feature_transform(~occ)
         self.free_dist *= g.resolution
-        self.nearest = idx
+        self.nearest = (nearest_r, nearest_c)
         self.narrow = narrow_cells(g, self.robot_radius, self.narrowest)
         drivable = g.clearance >= self.robot_radius
         labels, n = ndimage.label(drivable)
@@ -165,7 +167,8 @@ class Plan:
 #: Two obstacles face each other across a cell when the directions to them are more than
 #: this far apart (135 degrees): a passage, not a room corner (90 degrees).
 FACING_COS = -math.cos(math.radians(45))
-_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+_NEIGHBOUR_ROWS = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
+_NEIGHBOUR_COLS = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
 
 
 def free_width(grid: OccupancyGrid, robot_radius: float, width: float) -> np.ndarray:
@@ -176,26 +179,36 @@ def free_width(grid: OccupancyGrid, robot_radius: float, width: float) -> np.nda
     feature transform) give the directions to the obstacles on either side of it; where two
     of them are more than 135 degrees apart the cell lies between obstacles that face each
     other, and the free width there is the sum of the two distances, boundary to boundary."""
-    res = grid.resolution
     occ = np.pad(grid.occupied, 1, constant_values=True)
-    dist, (ir, ic) = ndimage.distance_transform_edt(~occ, return_indices=True)
-    clear = dist * res - 0.5 * res
-    rows, cols = occ.shape
-    cand = np.flatnonzero((clear >= robot_radius) & (clear < 0.5 * width)).astype(np.int64)
-    out = np.full(occ.shape, np.inf)
-    if len(cand):
-        r, c = np.divmod(cand, cols)
-        ar, ac = ir.ravel()[cand] - r, ic.ravel()[cand] - c
-        an = np.hypot(ar, ac)
-        best = np.full(len(cand), np.inf)
-        for dr, dc in _NEIGHBOURS:
-            nr, nc = np.clip(r + dr, 0, rows - 1), np.clip(c + dc, 0, cols - 1)
-            br, bc = ir[nr, nc] - r, ic[nr, nc] - c
-            bn = np.hypot(br, bc)
-            facing = (ar * br + ac * bc) < FACING_COS * an * bn
-            best = np.where(facing, np.minimum(best, (an + bn - 1.0) * res), best)
-        out.ravel()[cand] = best
+    dist, ir, ic = feature_transform(~occ)
+    out = _facing_width(dist, ir, ic, grid.resolution, robot_radius, 0.5 * width)
     return out[1:-1, 1:-1]
+
+
+@njit(cache=True)
+def _facing_width(dist, ir, ic, res, robot_radius, half_width):
+    """:func:`free_width` from the feature transform (``dist`` in cells, nearest obstacle
+    ``(ir, ic)``) of the padded grid, cell by cell; the arithmetic, in the same order, of the
+    NumPy expression it replaced (float64 throughout), so the widths are bitwise the same."""
+    rows, cols = dist.shape
+    out = np.full((rows, cols), np.inf)
+    for r in range(rows):
+        for c in range(cols):
+            clear = dist[r, c] * res - 0.5 * res
+            if not (clear >= robot_radius and clear < half_width):
+                continue
+            ar, ac = np.float64(ir[r, c] - r), np.float64(ic[r, c] - c)
+            an = math.hypot(ar, ac)
+            best = np.inf
+            for k in range(8):
+                nr = min(max(r + _NEIGHBOUR_ROWS[k], 0), rows - 1)
+                nc = min(max(c + _NEIGHBOUR_COLS[k], 0), cols - 1)
+                br, bc = np.float64(ir[nr, nc] - r), np.float64(ic[nr, nc] - c)
+                bn = math.hypot(br, bc)
+                if ar * br + ac * bc < FACING_COS * an * bn:
+                    best = min(best, (an + bn - 1.0) * res)
+            out[r, c] = best
+    return out
 
 
 def narrow_cells(grid: OccupancyGrid, robot_radius: float, width: float) -> np.ndarray:
@@ -476,7 +489,7 @@ class _Layout:
             e1, f1 = min(rows, r0 + m.shape[0] + self.pad), min(cols, c0 + m.shape[1] + self.pad)
             sub = np.ones((e1 - e0, f1 - f0), dtype=bool)
             sub[r0 - e0 : r0 - e0 + m.shape[0], c0 - f0 : c0 - f0 + m.shape[1]] &= ~m
-            near = ndimage.distance_transform_edt(sub) * self.res
+            near = feature_transform(sub)[0] * self.res
             np.minimum(self.dist[e0:e1, f0:f1], near, out=self.dist[e0:e1, f0:f1])
 
 
@@ -548,7 +561,7 @@ def new_narrow(plan: Plan, grid: OccupancyGrid) -> np.ndarray:
 
 def _touching(items: list[Item], cells: np.ndarray, reach: float, res: float) -> list[Item]:
     """The items within ``reach`` (m) of any of ``cells``."""
-    near = ndimage.distance_transform_edt(~cells) * res <= reach
+    near = feature_transform(~cells)[0] * res <= reach
     out = []
     for it in items:
         r0, c0, m = it.cells
