@@ -6,6 +6,7 @@ every controller evaluated on the same seeds faces the same episodes.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import RUNNING, NavCore
+from deconav.envs.layouts import FloorStream, floors_at_hand
 from deconav.envs.scenario import Scenario, load_scenario
 
 
@@ -47,21 +49,41 @@ def run_seeded_episodes(
     act: Callable[[np.ndarray], Any],
     seeds: Sequence[int],
     max_batch: int = 256,
+    floor_workers: int | None = None,
     **env_options: Any,
 ) -> EpisodeBatch:
     """Run one episode per seed, up to ``max_batch`` at a time, with ``act(obs_batch) -> actions``.
+
+    On a site scenario every episode drives the floor of its seed; while a chunk of episodes
+    runs, background processes generate the next chunk's floors (the same floors, bitwise).
 
     Args:
         scenario: scenario name, YAML path or Scenario.
         act: maps a ``(n, obs_dim)`` float32 batch of observations to ``n`` actions.
         seeds: one episode seed each.
         max_batch: most episodes stepped together.
+        floor_workers: site scenarios: background processes generating floors (0: none, each
+            chunk's floors generated when it starts; None: :func:`default_floor_workers`).
         **env_options: reward / EnvConfig options, as for :class:`~deconav.envs.NavCore`.
     """
     seeds = np.asarray(list(seeds), dtype=np.int64)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    workers = default_floor_workers() if floor_workers is None else int(floor_workers)
+    stream = None
+    if sc.site is not None and workers > 0 and len(seeds) > 0:
+        # ahead = a chunk: asking for a chunk's first floor puts the next chunk in preparation
+        stream = FloorStream(sc, seeds, env_options.get("beams"), workers, ahead=max_batch)
     parts = []
-    for lo in range(0, len(seeds), max_batch):
-        parts.append(_run_chunk(scenario, act, seeds[lo : lo + max_batch], env_options))
+    try:
+        for lo in range(0, len(seeds), max_batch):
+            chunk = seeds[lo : lo + max_batch]
+            floors = [] if stream is None else [stream.get(lo + k) for k in range(len(chunk))]
+            with floors_at_hand(sc, floors, env_options.get("beams")):
+                core = _batch_of(sc, chunk, env_options)
+            parts.append(_run_chunk(core, act, chunk))
+    finally:
+        if stream is not None:
+            stream.close(wait=True)
     if not parts:
         empty = np.zeros(0)
         return EpisodeBatch(
@@ -73,21 +95,25 @@ def run_seeded_episodes(
     )
 
 
+def default_floor_workers() -> int:
+    """Background processes an evaluation on a site scenario generates floors in: one per
+    core beyond the first, at least one (the stepping keeps a core busy)."""
+    return max(1, min(4, (os.cpu_count() or 1) - 1))
+
+
 _FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal",
            "smoothness", "optimal")  # fmt: skip
 
 
-def _batch_of(scenario, seeds: np.ndarray, env_options: dict) -> NavCore:
+def _batch_of(sc: Scenario, seeds: np.ndarray, env_options: dict) -> NavCore:
     """A NavCore over ``seeds``; on a site scenario each environment on its seed's floor."""
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     seeds_list = [int(s) for s in seeds]
     layouts = seeds_list if sc.site is not None else None
     return NavCore(sc, len(seeds), seed=seeds_list, layout_seeds=layouts, **env_options)
 
 
-def _run_chunk(scenario, act, seeds: np.ndarray, env_options: dict) -> EpisodeBatch:
+def _run_chunk(core: NavCore, act, seeds: np.ndarray) -> EpisodeBatch:
     n = len(seeds)
-    core = _batch_of(scenario, seeds, env_options)
     core.reset()
     start, goal = core.sim.pose.copy(), core.sim.goal.copy()
     optimal = None

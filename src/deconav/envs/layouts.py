@@ -6,14 +6,18 @@ layout seed ``(base + c) mod HELD_OUT_SEED``, ``base`` a hash of the run's seed,
 run never draws a held-out floor and the sequence is a function of the seed alone: ``--resume``
 rebuilds the same floors from the counter. An environment keeps its floor for
 ``layout_episodes`` episodes (new starts, goals and movers each time), then takes the next one.
-Evaluation gives every environment the floor of its own episode seed instead.
+Evaluation gives every environment the floor of its own episode seed instead, the next
+chunk's floors prepared in the background while a chunk runs (:class:`FloorStream` over the
+episode seeds, :func:`floors_at_hand`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import multiprocessing
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,22 +85,42 @@ def _worker_floor(seed: int) -> SiteFloor:
     return site_floor(_WORKER_SCENARIO["scenario"], seed, _WORKER_SCENARIO["beams"])
 
 
+class TrainingSeeds:
+    """The layout seeds of a training run: ``(base + c) mod HELD_OUT_SEED`` for ``c = 0, 1,
+    ...`` (an endless sequence, below the held-out range)."""
+
+    def __init__(self, base: int):
+        self.base = int(base)
+
+    def __getitem__(self, c: int) -> int:
+        return (self.base + int(c)) % HELD_OUT_SEED
+
+
 class FloorStream:
-    """Floors ``base + c`` for ``c = 0, 1, ...``, generated ``ahead`` of use in ``workers``
-    background processes (0: on the calling thread, when asked).
+    """Floors ``seeds[0], seeds[1], ...`` of a site scenario, generated ``ahead`` of use in
+    ``workers`` background processes (0: on the calling thread, when asked).
+
+    A floor is a function of its seed alone, so a floor from the stream is bitwise the floor
+    :func:`site_floor` gives in this process (tested).
 
     Args:
         scenario: a site scenario.
-        base: the first layout seed (:func:`base_seed`).
+        seeds: the layout seeds in the order they are asked for: any sequence (a list, a
+            range, an array: an evaluation's episode seeds) or :class:`TrainingSeeds`.
         beams: the env's ``beams`` option.
-        workers: background processes (floor generation is 30-90 ms of CPU each).
-        ahead: floors kept in preparation.
+        workers: background processes (a floor is tens of ms of CPU, docs/sites.md "Cost").
+        ahead: floors kept in preparation beyond the one asked for.
     """
 
     def __init__(
-        self, scenario: Scenario, base: int, beams: int | None, workers: int = 1, ahead: int = 8
+        self,
+        scenario: Scenario,
+        seeds: Sequence[int] | TrainingSeeds,
+        beams: int | None,
+        workers: int = 1,
+        ahead: int = 8,
     ):
-        self.scenario, self.base, self.beams = scenario, int(base), beams
+        self.scenario, self.seeds, self.beams = scenario, seeds, beams
         self.ahead = max(1, int(ahead))
         self._pending: dict[int, cf.Future] = {}
         self._pool = None
@@ -107,23 +131,58 @@ class FloorStream:
             )
 
     def seed_of(self, c: int) -> int:
-        return (self.base + int(c)) % HELD_OUT_SEED
+        return int(self.seeds[int(c)])
+
+    def _count(self) -> int | None:
+        return len(self.seeds) if hasattr(self.seeds, "__len__") else None
 
     def get(self, c: int) -> SiteFloor:
         """Floor number ``c``, and the next ``ahead`` put in preparation."""
         if self._pool is None:
             return site_floor(self.scenario, self.seed_of(c), self.beams)
-        for k in range(c, c + self.ahead + 1):
+        end = c + self.ahead + 1
+        count = self._count()
+        for k in range(c, end if count is None else min(end, count)):
             if k not in self._pending:
                 self._pending[k] = self._pool.submit(_worker_floor, self.seed_of(k))
         for k in [k for k in self._pending if k < c]:  # skipped (after a resume): drop them
             self._pending.pop(k).cancel()
         return self._pending.pop(c).result()
 
-    def close(self) -> None:
+    def close(self, wait: bool = False) -> None:
+        """Stop the workers (``wait``: until they have exited; the floors pending are dropped)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool.shutdown(wait=wait, cancel_futures=True)
             self._pool = None
+
+    def __enter__(self) -> FloorStream:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close(wait=True)
+
+
+_AT_HAND: dict[tuple[int, int | None, int], SiteFloor] = {}
+
+
+@contextlib.contextmanager
+def floors_at_hand(scenario: Scenario, floors: Iterable[SiteFloor], beams: int | None):
+    """Within the block, a :class:`SiteLayouts` of ``scenario`` (this object) with ``beams``
+    that needs one of these floors takes it instead of generating it again (an evaluation's
+    prefetched floors reach the batch so, :func:`deconav.envs.episodes.run_seeded_episodes`)."""
+    keys = [(id(scenario), beams, f.seed) for f in floors]
+    _AT_HAND.update(zip(keys, floors, strict=True))
+    try:
+        yield
+    finally:
+        for k in keys:
+            _AT_HAND.pop(k, None)
+
+
+def floor_of(scenario: Scenario, seed: int, beams: int | None) -> SiteFloor:
+    """Floor ``seed``: the one at hand (:func:`floors_at_hand`), else generated now."""
+    floor = _AT_HAND.get((id(scenario), beams, int(seed)))
+    return floor if floor is not None else site_floor(scenario, seed, beams)
 
 
 class SiteLayouts:
@@ -157,7 +216,7 @@ class SiteLayouts:
         self.counter = 0
         self.episodes = np.zeros(num_envs, dtype=np.int64)  # episodes begun on the current floor
         if self.fixed:
-            self.floors = [site_floor(scenario, int(s), beams) for s in layout_seeds]
+            self.floors = [floor_of(scenario, int(s), beams) for s in layout_seeds]
         else:
             self.restart(seed)
 
@@ -165,7 +224,8 @@ class SiteLayouts:
         """Training: start the floor sequence of run seed ``seed`` again (floors ``0 .. N - 1``
         now); returns every environment with its new floor."""
         self.close()
-        self.stream = FloorStream(self.scenario, base_seed(seed), self.beams, self.workers)
+        seeds = TrainingSeeds(base_seed(seed))
+        self.stream = FloorStream(self.scenario, seeds, self.beams, self.workers)
         self.floors = [self.stream.get(c) for c in range(self.num_envs)]
         self.counter = self.num_envs
         self.episodes[:] = 0

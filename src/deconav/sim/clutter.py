@@ -572,9 +572,11 @@ def _touching(items: list[Item], cells: np.ndarray, reach: float, res: float) ->
 
 def _repair(
     plan: Plan, cp: ClutterParams, items: list[Item], drops: list[Item]
-) -> tuple[list[Item], list[Item]]:
+) -> tuple[list[Item], list[Item], bool | None]:
     """Take away the items next to cells they made narrow, and those round pockets they cut
-    off (beyond ``max_cut_off``), until neither is left."""
+    off (beyond ``max_cut_off``), until neither is left. Returns the items, the drops and
+    whether what is left passed both checks with the drops in place (None: not checked after
+    the last removal)."""
     res = plan.grid.resolution
     for _ in range(12):
         both = items + drops
@@ -585,14 +587,25 @@ def _repair(
         else:
             share, pockets = cut_off(plan, grid)
             if share <= cp.max_cut_off:
-                break
+                return items, drops, True
             gone = _touching(both, pockets, plan.robot_radius + 2 * res, res)
         if not gone:
-            break
+            return items, drops, False
         gone_ids = {id(it) for it in gone}
         items = [it for it in items if id(it) not in gone_ids]
         drops = [it for it in drops if id(it) not in gone_ids]
-    return items, drops
+    return items, drops, None
+
+
+def _passes(plan: Plan, cp: ClutterParams, items: list[Item], drops: list[Item], grid) -> bool:
+    """Both checks on the floor with and without the drops (``grid``: the items alone)."""
+    worst = compose(plan.grid, items + drops)
+    return (
+        cut_off(plan, grid)[0] <= cp.max_cut_off
+        and cut_off(plan, worst)[0] <= cp.max_cut_off
+        and not new_narrow(plan, worst).any()
+        and not (drops and new_narrow(plan, grid).any())
+    )
 
 
 def lay_clutter(
@@ -610,14 +623,14 @@ def lay_clutter(
     """
     for attempt in range(MAX_ATTEMPTS):
         rng = layer_rng(seed, CLUTTER_TAG, attempt)
-        items, drops = _repair(plan, cp, *_draw_items(rng, plan, cp, drop_radii))
+        items, drops, worst_ok = _repair(plan, cp, *_draw_items(rng, plan, cp, drop_radii))
         grid = compose(plan.grid, items)
-        worst = compose(plan.grid, items + drops)
-        if (
-            cut_off(plan, grid)[0] <= cp.max_cut_off
-            and cut_off(plan, worst)[0] <= cp.max_cut_off
-            and not new_narrow(plan, worst).any()
-            and not (drops and new_narrow(plan, grid).any())
-        ):
+        if worst_ok is None:
+            ok = _passes(plan, cp, items, drops, grid)
+        elif worst_ok and drops:  # the floor with the drops passed: check it without them
+            ok = cut_off(plan, grid)[0] <= cp.max_cut_off and not new_narrow(plan, grid).any()
+        else:  # without drops the repair checked this very floor
+            ok = worst_ok
+        if ok:
             return ClutterLayer(grid, items, drops, attempt)
     return ClutterLayer(plan.grid, [], [], MAX_ATTEMPTS)

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from deconav.errors import ConfigError
@@ -183,17 +184,11 @@ class _Router:
         c = int(np.clip((a[0] - f.origin[0]) / f.res, 0, cols - 1))
         if not np.isfinite(d[r, c]):
             return None
-        path = [a]
-        for _ in range(rows * cols):
-            if d[r, c] <= 1.5 * f.res:
-                break
-            r0, r1, c0, c1 = max(r - 1, 0), min(r + 2, rows), max(c - 1, 0), min(c + 2, cols)
-            k = int(np.argmin(d[r0:r1, c0:c1]))
-            nr, nc = r0 + k // (c1 - c0), c0 + k % (c1 - c0)
-            if d[nr, nc] >= d[r, c]:
-                return None
-            r, c = nr, nc
-            path.append(_rounded(f.X[r, c], f.Y[r, c]))
+        # float32 bounds: NumPy compares a float32 map with a Python float in float32
+        cells = _descent(d, r, c, np.float32(1.5 * f.res))
+        if cells is None:
+            return None
+        path = [a] + [_rounded(f.X[r, c], f.Y[r, c]) for r, c in cells.tolist()]
         path.append(b)
         # Straighten: from each corner, jump ahead along the path as far as it stays in plain
         # sight (doubling, then halving the jump: a few checks per corner).
@@ -217,14 +212,62 @@ class _Router:
         scenario loader checks patrol routes)."""
         g = self.grid
         n = max(2, int(math.hypot(b[0] - a[0], b[1] - a[1]) / (0.5 * g.resolution)))
-        k = np.arange(n + 1)
-        r, c = g.world_to_cell(a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
-        inside = (r >= 0) & (r < g.shape[0]) & (c >= 0) & (c < g.shape[1])
-        if not inside.all():
-            return False
         # 1.5 cells to spare: a sample on a cell boundary may fall in any neighbour of its
         # cell, whose clearance can be a diagonal (1.41 cells) less.
-        return bool((g.clearance[r, c] >= self.radius + 1.5 * g.resolution).all())
+        need = np.float32(self.radius + 1.5 * g.resolution)  # as NumPy compares float32 maps
+        ok = _clear_line(g.clearance, g.origin[0], g.origin[1], g.resolution, a, b, n, need)
+        return bool(ok)
+
+
+def _descent(d: np.ndarray, r: int, c: int, stop: np.float32) -> np.ndarray | None:
+    """The cells ``(k, 2)`` of the steepest descent on the distance map ``d`` from cell
+    ``(r, c)`` until ``d <= stop`` (each step to the least of the 3 x 3 cells round, the
+    first in row-major order, as ``np.argmin``); None where it stops descending."""
+    cells, count = _descend(d, r, c, stop)
+    return None if count < 0 else cells[:count]
+
+
+@njit(cache=True)
+def _descend(d, r, c, stop):
+    rows, cols = d.shape
+    out = np.empty((rows * cols, 2), dtype=np.int64)
+    n = 0
+    for _ in range(rows * cols):
+        if d[r, c] <= stop:
+            break
+        nr, nc = max(r - 1, 0), max(c - 1, 0)
+        for i in range(max(r - 1, 0), min(r + 2, rows)):
+            for j in range(max(c - 1, 0), min(c + 2, cols)):
+                if d[i, j] < d[nr, nc]:
+                    nr, nc = i, j
+        if d[nr, nc] >= d[r, c]:
+            return out, -1
+        r, c = nr, nc
+        out[n, 0], out[n, 1] = r, c
+        n += 1
+    return out, n
+
+
+@njit(cache=True)
+def _clear_line(clearance, ox, oy, res, a, b, n, need) -> bool:
+    """:meth:`_Router.clear`: ``n + 1`` samples from ``a`` to ``b`` on the map, each on a cell
+    of clearance ``need`` (the NumPy expressions it replaced, element by element)."""
+    rows, cols = clearance.shape
+    for k in range(n + 1):
+        x = a[0] + (b[0] - a[0]) * k / n
+        y = a[1] + (b[1] - a[1]) * k / n
+        col = np.int64(np.floor((x - ox) / res))
+        row = np.int64(np.floor((y - oy) / res))
+        if row < 0 or row >= rows or col < 0 or col >= cols:
+            return False
+    for k in range(n + 1):
+        x = a[0] + (b[0] - a[0]) * k / n
+        y = a[1] + (b[1] - a[1]) * k / n
+        col = np.int64(np.floor((x - ox) / res))
+        row = np.int64(np.floor((y - oy) / res))
+        if not clearance[row, col] >= need:
+            return False
+    return True
 
 
 def _rounded(x: float, y: float) -> tuple[float, float]:

@@ -161,17 +161,19 @@ def tile_index(
     # tiles that lie wholly on its occupied side.
     faces_x = _facing(tx0, tile, edges)  # (cols, E), for the vertical edges
     faces_y = _facing(ty0, tile, edges)  # (rows, E), for the horizontal ones
+    # Per tile the vertical edges first, then the horizontal ones, each in edge order: the
+    # edges in that order once, then each row of tiles' hits row-major.
+    order = np.concatenate([np.flatnonzero(vertical), np.flatnonzero(~vertical)])
+    n_vert = int(np.count_nonzero(vertical))
     lists, counts = [], np.zeros(rows * cols, dtype=np.int64)
     n_vertical = np.zeros(rows * cols, dtype=np.int64)
     for r in range(rows):
         near = np.hypot(gap_x, gap_y[r][None, :]) <= range_max  # (cols, E)
         near &= np.where(vertical[None, :], faces_x, faces_y[r][None, :])
-        for c in range(cols):
-            found = np.flatnonzero(near[c])
-            is_vertical = vertical[found]
-            lists.append(np.r_[found[is_vertical], found[~is_vertical]])
-            counts[r * cols + c] = len(found)
-            n_vertical[r * cols + c] = np.count_nonzero(is_vertical)
+        ordered = near[:, order]
+        lists.append(order[np.nonzero(ordered)[1]])
+        counts[r * cols : (r + 1) * cols] = np.count_nonzero(ordered, axis=1)
+        n_vertical[r * cols : (r + 1) * cols] = np.count_nonzero(ordered[:, :n_vert], axis=1)
     start = np.zeros(rows * cols + 1, dtype=np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 import skfmm
-from scipy import ndimage
 
+from deconav.sim.distance import distance_to_obstacles
 from deconav.sim.grid import OccupancyGrid
 from deconav.sim.limits import MAX_MAP_CELLS, check_at_most
 
@@ -53,7 +53,7 @@ class GeodesicField:
             raise ValueError("no drivable cell: the map is fully blocked at this clearance")
         # Blocked cells take the value of their nearest drivable cell plus the distance to it,
         # so lookups just inside an inflated obstacle (a robot touching it) stay meaningful.
-        dist, idx = ndimage.distance_transform_edt(self.blocked, return_indices=True)
+        dist, idx = distance_to_obstacles(self.blocked)  # SciPy's transform, bitwise
         self._blocked_flat = np.flatnonzero(self.blocked)
         self._nearest_flat = np.ravel_multi_index(tuple(idx), self.shape).ravel()[
             self._blocked_flat

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 import yaml
-from scipy import ndimage
 
 from deconav.errors import ConfigError
+from deconav.sim.distance import feature_transform
 from deconav.sim.limits import MAX_IMAGE_PIXELS, MAX_MAP_CELLS, MAX_POLYGON_TESTS, check_at_most
 from deconav.yaml_io import file_name, read_mapping
 
@@ -95,7 +95,7 @@ class OccupancyGrid:
         """
         if self._clearance is None:
             if self.occupied.any():
-                centre_dist = ndimage.distance_transform_edt(~self.occupied) * self.resolution
+                centre_dist = feature_transform(~self.occupied)[0] * self.resolution
                 clearance = np.maximum(centre_dist - 0.5 * self.resolution, 0.0)
             else:
                 clearance = np.full(self.shape, np.float32(1e6))

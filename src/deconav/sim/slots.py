@@ -13,6 +13,7 @@ edge reads what it reads in a stack of its own size.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,6 +132,19 @@ def _disc_specs(world: WorldSpec) -> dict[str, np.ndarray]:
     }
 
 
+def _sizes(layout: LayoutArrays) -> dict[str, tuple[int, ...]]:
+    """The shape of one slot of each growing stack that ``layout`` needs."""
+    e = layout.edges
+    return {
+        "clear": layout.clear.shape,
+        "march": layout.march.shape,
+        "tile_edges": (4, e.tile_edges.shape[1]),
+        "tile_split": (len(e.split),),
+        "tile_start": (len(e.start),),
+        "cands": (len(layout.cands), 2),
+    }
+
+
 def _grown(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """``a`` copied into the corner of a zero array of at least ``shape`` (a quarter more where
     it grows, so that a stream of slightly larger layouts reallocates rarely)."""
@@ -153,17 +167,20 @@ class SlotStacks:
     ``cand_range`` ``(S, 3, 2)``; and ``layouts``, the :class:`LayoutArrays` in each slot.
     """
 
-    def __init__(self, first: LayoutArrays, slots: int):
+    def __init__(self, first: LayoutArrays, slots: int, fit: Sequence[LayoutArrays] = ()):
+        """``slots`` slots holding ``first``, sized for ``fit`` too (layouts about to be written:
+        then no stack grows, and copies itself, while they are)."""
         self.layouts: list[LayoutArrays] = [first] * slots
-        self.clear = np.zeros((slots, *first.clear.shape), dtype=np.float32)
-        self.march = np.zeros((slots, *first.march.shape), dtype=first.march.dtype)
-        e = first.edges
-        self.tile_edges = np.zeros((slots, 4, max(1, e.tile_edges.shape[1])))
-        self.tile_split = np.zeros((slots, max(1, len(e.split))), dtype=np.int64)
-        self.tile_start = np.zeros((slots, max(2, len(e.start))), dtype=np.int64)
+        sizes = [_sizes(lay) for lay in (first, *fit)]
+        size = {k: tuple(np.max([z[k] for z in sizes], axis=0).tolist()) for k in sizes[0]}
+        self.clear = np.zeros((slots, *size["clear"]), dtype=np.float32)
+        self.march = np.zeros((slots, *size["march"]), dtype=first.march.dtype)
+        self.tile_edges = np.zeros((slots, 4, max(1, size["tile_edges"][1])))
+        self.tile_split = np.zeros((slots, max(1, size["tile_split"][0])), dtype=np.int64)
+        self.tile_start = np.zeros((slots, max(2, size["tile_start"][0])), dtype=np.int64)
         self.tile_geom = np.zeros((slots, 5))
         self.origin = np.zeros((slots, 2))
-        self.cands = np.zeros((slots, max(1, len(first.cands)), 2))
+        self.cands = np.zeros((slots, max(1, size["cands"][0]), 2))
         self.cand_range = np.zeros((slots, 3, 2), dtype=np.int64)
         for s in range(slots):
             self.write(s, first)
@@ -176,14 +193,7 @@ class SlotStacks:
         """Put ``layout`` into ``slot``. Returns whether a stack had to grow (its arrays were
         replaced: a kernel's argument tuple must be rebuilt)."""
         e = layout.edges
-        need = {
-            "clear": (self.num_slots, *layout.clear.shape),
-            "march": (self.num_slots, *layout.march.shape),
-            "tile_edges": (self.num_slots, 4, e.tile_edges.shape[1]),
-            "tile_split": (self.num_slots, len(e.split)),
-            "tile_start": (self.num_slots, len(e.start)),
-            "cands": (self.num_slots, len(layout.cands), 2),
-        }
+        need = {k: (self.num_slots, *v) for k, v in _sizes(layout).items()}
         grew = False
         for name, shape in need.items():
             old = getattr(self, name)

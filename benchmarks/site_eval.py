@@ -1,0 +1,104 @@
+"""A site evaluation against a fixed-map one (issue 23's bar: within 2x the time).
+
+    python benchmarks/site_eval.py [--model models/env2-static/ppo-sca] [--episodes 1000]
+        [--rounds 3] [--scenario site-static] [--peer-seed 1000000000]
+
+The peer is the same evaluation (same model, same episode seeds, same episode settings) on one
+floor of the scenario: floor ``--peer-seed`` written as a map_server file with a scenario of
+its own, so both runs drive episodes of the same kind and only the site run draws a floor per
+episode. Each run is ``deconav.evaluation.evaluate`` in a fresh process (imports and the numba
+cache load outside the timing), alternated site / peer for ``--rounds``; printed per run: wall
+seconds, CPU seconds of the process and of its finished children (the floor workers), the
+env-steps. The host is shared, so read the ratio of the medians, not the seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from deconav.envs import load_scenario
+from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
+from deconav.sim.grid import save_map_server
+
+RUN = r"""
+import json, resource, sys, time
+from deconav.evaluation.evaluate import evaluate
+scenario, model, episodes, seed = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+evaluate(scenario, model, episodes=2, seed=seed + 10**6)   # kernels loaded, not timed
+kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+w0, c0 = time.perf_counter(), time.process_time()
+ev = evaluate(scenario, model, episodes=episodes, seed=seed)
+wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+kid_cpu = kids.ru_utime + kids.ru_stime - kids0.ru_utime - kids0.ru_stime
+s = ev.summary()
+print(json.dumps({"wall": wall, "cpu": cpu, "children_cpu": kid_cpu,
+                  "steps": int(ev.episodes.steps.sum()), "success": s["success_rate"]}))
+"""
+
+
+def one_floor_scenario(name: str, seed: int, where: Path) -> Path:
+    """Floor ``seed`` of scenario ``name`` as a fixed scenario YAML (map_server map) in
+    ``where``, with the scenario's robot, lidar and episode settings."""
+    sc = load_scenario(name)
+    ep = episode_scenario(sc, seed)
+    save_map_server(ep.world.grid, where / "floor.yaml")
+    raw = yaml.safe_load(Path(sc.source).read_text())
+    peer = {
+        "name": f"{name}-one-floor",
+        "description": f"floor {seed} of {name}, fixed",
+        "map": {"map_server": "floor.yaml"},
+        **{k: raw[k] for k in ("robot", "lidar", "episode") if k in raw},
+    }
+    path = where / "peer.yaml"
+    path.write_text(yaml.safe_dump(peer, sort_keys=False))
+    return path
+
+
+def timed(scenario: str, model: str, episodes: int, seed: int) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", RUN, scenario, model, str(episodes), str(seed)],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default="models/env2-static/ppo-sca")
+    ap.add_argument("--scenario", default="site-static")
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=HELD_OUT_SEED)
+    ap.add_argument("--peer-seed", type=int, default=HELD_OUT_SEED)
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        peer = str(one_floor_scenario(args.scenario, args.peer_seed, Path(tmp)))
+        runs: dict[str, list[dict]] = {args.scenario: [], "one floor": []}
+        for _ in range(args.rounds):
+            for label, sc in ((args.scenario, args.scenario), ("one floor", peer)):
+                r = timed(sc, args.model, args.episodes, args.seed)
+                runs[label].append(r)
+                print(label, json.dumps(r), flush=True)
+    med = {k: {m: statistics.median(r[m] for r in v) for m in ("wall", "cpu", "children_cpu")}
+           for k, v in runs.items()}  # fmt: skip
+    site, fixed = med[args.scenario], med["one floor"]
+    print(
+        f"medians of {args.rounds}: {args.scenario} wall {site['wall']:.1f} s, "
+        f"CPU {site['cpu']:.1f} + {site['children_cpu']:.1f} s; one floor wall "
+        f"{fixed['wall']:.1f} s, CPU {fixed['cpu']:.1f} s; wall ratio "
+        f"{site['wall'] / fixed['wall']:.2f}, CPU ratio "
+        f"{(site['cpu'] + site['children_cpu']) / (fixed['cpu'] + fixed['children_cpu']):.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()

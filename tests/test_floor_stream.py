@@ -1,0 +1,101 @@
+"""Floors prepared ahead (issue 23's layout cost): the compiled feature transform, floors from
+background processes over any seed list, and an evaluation that prefetches its floors.
+
+Truth: SciPy's exact Euclidean feature transform (the one the generator was written on), and a
+floor generated in this process, fresh: a floor is a function of its seed alone, so every
+faster path must give it bitwise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from deconav.envs import load_scenario
+from deconav.envs.episodes import run_seeded_episodes
+from deconav.envs.layouts import FloorStream, TrainingSeeds, floor_of, floors_at_hand, site_floor
+from deconav.envs.sites import HELD_OUT_SEED
+from deconav.sim.distance import distance_to_obstacles
+
+
+def _maps(rng, count):
+    """Random occupancy of many sizes and densities, with walls across (ties everywhere)."""
+    for k in range(count):
+        h, w = rng.integers(1, 70, 2)
+        occ = rng.random((h, w)) < rng.choice([0.002, 0.02, 0.2, 0.6, 0.95])
+        if k % 3 == 0:
+            occ[:, rng.integers(w)] = True
+        if k % 4 == 0:
+            occ[rng.integers(h), :] = True
+        occ[rng.integers(h), rng.integers(w)] = True
+        yield occ
+
+
+def test_feature_transform_is_scipys_bitwise():
+    rng = np.random.default_rng(7)
+    for occ in _maps(rng, 300):
+        d_ref, i_ref = ndimage.distance_transform_edt(~occ, return_indices=True)
+        d, idx = distance_to_obstacles(~occ)
+        assert idx.dtype == i_ref.dtype
+        np.testing.assert_array_equal(idx, i_ref)
+        assert d.tobytes() == d_ref.tobytes()
+
+
+def _arrays(floor):
+    """Every array of a prepared floor, by name."""
+    a = floor.arrays
+    out = {"grid": a.world.grid.occupied, "plan": floor.plan.occupied, "clear": a.clear,
+           "march": a.march, "origin": a.origin, "cands": a.cands, "cand_range": a.cand_range,
+           "reachable": a.reachable, "tile_edges": a.edges.tile_edges,
+           "tile_start": a.edges.start, "tile_split": a.edges.split}  # fmt: skip
+    out.update({f"discs.{k}": v for k, v in a.discs.items()})
+    return out
+
+
+def _same_floor(a, b) -> None:
+    assert a.seed == b.seed
+    fa, fb = _arrays(a), _arrays(b)
+    for name in fa:
+        assert fa[name].dtype == fb[name].dtype, name
+        assert fa[name].tobytes() == fb[name].tobytes(), name
+    assert a.arrays.world.discs == b.arrays.world.discs
+
+
+def test_a_floor_from_a_background_process_is_the_fresh_floor():
+    sc = load_scenario("site-dynamic")
+    seeds = [HELD_OUT_SEED + 3, 17, HELD_OUT_SEED + 3, 2]  # any list, repeats and all
+    with FloorStream(sc, seeds, beams=None, workers=1, ahead=2) as stream:
+        streamed = [stream.get(c) for c in range(len(seeds))]
+    for s, floor in zip(seeds, streamed, strict=True):
+        _same_floor(floor, site_floor(sc, s))
+
+
+def test_training_seeds_wrap_below_the_held_out_range():
+    ring = TrainingSeeds(HELD_OUT_SEED - 2)
+    assert [ring[c] for c in range(4)] == [HELD_OUT_SEED - 2, HELD_OUT_SEED - 1, 0, 1]
+
+
+def test_floors_at_hand_are_taken_only_for_their_scenario_and_beams():
+    sc = load_scenario("site-static")
+    floor = site_floor(sc, 5)
+    with floors_at_hand(sc, [floor], beams=None):
+        assert floor_of(sc, 5, None) is floor
+        assert floor_of(sc, 5, 36) is not floor  # other beams: generated
+        assert floor_of(load_scenario("site-static"), 5, None) is not floor
+    assert floor_of(sc, 5, None) is not floor  # the block is over
+
+
+def _act(obs: np.ndarray) -> np.ndarray:
+    """A controller that reads its observation (any difference shows in the actions)."""
+    return (np.argmax(obs[:, :8], axis=1) % 5).astype(np.int64)
+
+
+@pytest.mark.parametrize("name", ["site-dynamic"])
+def test_a_prefetched_evaluation_is_the_inline_one(name):
+    seeds = [HELD_OUT_SEED + k for k in range(7)]
+    inline = run_seeded_episodes(name, _act, seeds, max_batch=3, floor_workers=0)
+    ahead = run_seeded_episodes(name, _act, seeds, max_batch=3, floor_workers=1)
+    for field in ("outcome", "steps", "episode_return", "path_length", "start", "goal",
+                  "optimal"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(inline, field), getattr(ahead, field), field)
