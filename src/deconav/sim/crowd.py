@@ -27,6 +27,9 @@ from deconav.sim.geodesic import GeodesicField
 from deconav.sim.grid import OccupancyGrid
 from deconav.sim.world import DiscSpec
 
+LEG_MARCH = 1.6
+"""A leg's march reaches this many times the straight distance (and 1 m more) first."""
+
 ROUTE_MARGIN_CELLS = 3
 """Routes keep this many cells more than a disc's radius from the static map: the legs are
 checked with 1.5 cells to spare (:meth:`_Router.clear`)."""
@@ -178,10 +181,16 @@ class _Router:
     def leg(self, a, b) -> list[tuple[float, float]] | None:
         """The corners of the shortest route from ``a`` to ``b`` (without ``a`` and ``b``)."""
         f = self.field
-        d = f.compute(*b)
         rows, cols = f.shape
         r = int(np.clip((a[1] - f.origin[1]) / f.res, 0, rows - 1))
         c = int(np.clip((a[0] - f.origin[0]) / f.res, 0, cols - 1))
+        # Most routes are shorter than this: march that far only. Where the march reached
+        # ``a``, every cell the descent compares has its value of the whole march (the cells
+        # nearer the goal than ``a``) or lies farther than every cell round it (inf here,
+        # farther than ``a`` there), so the route is the same; else the whole march.
+        d = f.compute(*b, within=LEG_MARCH * math.dist(a, b) + 1.0)
+        if not np.isfinite(d[r, c]):
+            d = f.compute(*b)
         if not np.isfinite(d[r, c]):
             return None
         # float32 bounds: NumPy compares a float32 map with a Python float in float32

@@ -60,16 +60,19 @@ class GeodesicField:
         ]
         self._near_d = (dist * res).ravel()[self._blocked_flat]
 
-    def compute(self, gx: float, gy: float) -> np.ndarray:
+    def compute(self, gx: float, gy: float, within: float = 0.0) -> np.ndarray:
         """Distance map (metres, float32, ``shape``) from every cell to the goal ``(gx, gy)``.
 
-        Cells cut off from the goal get ``inf``.
+        Cells cut off from the goal get ``inf``. ``within`` > 0: march only about this far
+        (m) from the goal; the cells not reached get ``inf``, the others their value of the
+        whole march, bitwise (fast marching freezes cells in order of distance: this stops it
+        early, and every cell up to ``within - res`` is reached).
         """
         straight = np.hypot(self.X - gx, self.Y - gy)
         phi = straight - 0.75 * self.res
         if (phi >= 0).all():  # the goal between cell centres: make sure a zero contour exists
             phi = phi - phi.min() - 1e-9
-        d = skfmm.distance(np.ma.MaskedArray(phi, self.blocked), dx=self.res)
+        d = skfmm.distance(np.ma.MaskedArray(phi, self.blocked), dx=self.res, narrow=within)
         field = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
         field = np.where(phi < 0, straight, field + 0.75 * self.res)
         flat = field.reshape(-1)  # blocked cells: their nearest drivable cell's value + distance
