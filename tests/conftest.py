@@ -26,6 +26,12 @@ def start_cli():
     return _start_cli
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _floor_cache_in_a_temporary_directory(tmp_path_factory):
+    """Evaluations on site scenarios keep their floors in a temporary cache, not the user's."""
+    os.environ.setdefault("DECONAV_FLOOR_CACHE", str(tmp_path_factory.mktemp("floors")))
+
+
 _ROOM = """\
 name: room
 description: empty 4 m room, start near (-1, 0), goal near (1, 0)

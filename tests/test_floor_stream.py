@@ -9,12 +9,19 @@ faster path must give it bitwise.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from scipy import ndimage
 
 from deconav.envs import load_scenario
 from deconav.envs.episodes import run_seeded_episodes
-from deconav.envs.layouts import FloorStream, TrainingSeeds, floor_of, floors_at_hand, site_floor
+from deconav.envs.layouts import (
+    FLOOR_CACHE,
+    FloorCache,
+    FloorStream,
+    TrainingSeeds,
+    floor_of,
+    floors_at_hand,
+    site_floor,
+)
 from deconav.envs.sites import HELD_OUT_SEED
 from deconav.sim.distance import distance_to_obstacles
 
@@ -91,11 +98,33 @@ def _act(obs: np.ndarray) -> np.ndarray:
     return (np.argmax(obs[:, :8], axis=1) % 5).astype(np.int64)
 
 
-@pytest.mark.parametrize("name", ["site-dynamic"])
-def test_a_prefetched_evaluation_is_the_inline_one(name):
+def test_a_prefetched_and_a_cached_evaluation_are_the_inline_one(tmp_path, monkeypatch):
+    monkeypatch.setenv(FLOOR_CACHE, str(tmp_path))
     seeds = [HELD_OUT_SEED + k for k in range(7)]
-    inline = run_seeded_episodes(name, _act, seeds, max_batch=3, floor_workers=0)
-    ahead = run_seeded_episodes(name, _act, seeds, max_batch=3, floor_workers=1)
+    inline = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=0)
+    assert not list(tmp_path.iterdir())  # no workers: no cache
+    ahead = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=1)
+    assert len(list(tmp_path.glob("*.pkl.z"))) == len(seeds)
+    cached = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=1)
     for field in ("outcome", "steps", "episode_return", "path_length", "start", "goal",
                   "optimal"):  # fmt: skip
         np.testing.assert_array_equal(getattr(inline, field), getattr(ahead, field), field)
+        np.testing.assert_array_equal(getattr(inline, field), getattr(cached, field), field)
+
+
+def test_a_cached_floor_is_the_fresh_floor_and_the_cache_keeps_its_limit(tmp_path):
+    sc = load_scenario("site-dynamic")
+    cache = FloorCache(tmp_path, limit_mb=1e-3)  # 1 kB: only the newest entry stays
+    first = cache.get(sc, HELD_OUT_SEED + 1, None)
+    assert len(list(tmp_path.glob("*.pkl.z"))) == 0  # over the limit: trimmed at once
+    cache = FloorCache(tmp_path, limit_mb=100)
+    written = cache.get(sc, HELD_OUT_SEED + 1, None)
+    (entry,) = tmp_path.glob("*.pkl.z")
+    read = cache.get(sc, HELD_OUT_SEED + 1, None)
+    assert read is not written
+    for floor in (first, written, read):
+        _same_floor(floor, site_floor(sc, HELD_OUT_SEED + 1))
+    assert cache.key(sc, 1, None) != cache.key(sc, 1, 36) != cache.key(sc, 2, 36)
+    entry.write_bytes(b"damaged")
+    _same_floor(cache.get(sc, HELD_OUT_SEED + 1, None), read)  # generated again
+    assert FloorCache("off").root is None

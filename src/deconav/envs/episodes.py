@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import RUNNING, NavCore
-from deconav.envs.layouts import FloorStream, floors_at_hand
+from deconav.envs.layouts import FloorCache, FloorStream, floors_at_hand
 from deconav.envs.scenario import Scenario, load_scenario
 
 
@@ -55,7 +55,9 @@ def run_seeded_episodes(
     """Run one episode per seed, up to ``max_batch`` at a time, with ``act(obs_batch) -> actions``.
 
     On a site scenario every episode drives the floor of its seed; while a chunk of episodes
-    runs, background processes generate the next chunk's floors (the same floors, bitwise).
+    runs, background processes generate the next chunk's floors (the same floors, bitwise),
+    kept in the disk cache of :class:`~deconav.envs.layouts.FloorCache` for the next
+    evaluation on the same seeds (``DECONAV_FLOOR_CACHE=off``: none).
 
     Args:
         scenario: scenario name, YAML path or Scenario.
@@ -72,7 +74,8 @@ def run_seeded_episodes(
     stream = None
     if sc.site is not None and workers > 0 and len(seeds) > 0:
         # ahead = a chunk: asking for a chunk's first floor puts the next chunk in preparation
-        stream = FloorStream(sc, seeds, env_options.get("beams"), workers, ahead=max_batch)
+        beams = env_options.get("beams")
+        stream = FloorStream(sc, seeds, beams, workers, ahead=max_batch, cache=FloorCache())
     parts = []
     try:
         for lo in range(0, len(seeds), max_batch):

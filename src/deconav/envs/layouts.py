@@ -16,9 +16,14 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import hashlib
 import multiprocessing
+import os
+import pickle
+import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,6 +60,89 @@ def site_floor(scenario: Scenario, seed: int, beams: int | None = None) -> SiteF
     return SiteFloor(int(seed), arrays, ep.known_plan)
 
 
+FLOOR_CACHE = "DECONAV_FLOOR_CACHE"
+"""Environment variable: where an evaluation keeps its prepared floors (a directory; ``off``
+turns the cache off; unset: ``$XDG_CACHE_HOME/deconav/floors``, else ``~/.cache/...``)."""
+FLOOR_CACHE_LIMIT = "DECONAV_FLOOR_CACHE_MB"
+"""Environment variable: the cache's size limit in MB (default 2000; the oldest files go)."""
+
+
+class FloorCache:
+    """Prepared floors on disk, one compressed pickle per floor, keyed by everything a floor
+    is a function of: the scenario's recipe and world rules, the beams, the seed, and the
+    source of the generator and the versions of the libraries it calls (a new deconav or
+    NumPy / SciPy / scikit-fmm writes new entries). A floor read back is the floor written,
+    bitwise (tested); a damaged entry is generated again."""
+
+    def __init__(self, root: str | Path | None = None, limit_mb: float | None = None):
+        if root is None:
+            root = os.environ.get(FLOOR_CACHE)
+        if root is None:
+            base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+            root = Path(base) / "deconav" / "floors"
+        self.root = None if str(root).lower() in ("off", "0", "") else Path(root)
+        mb = limit_mb if limit_mb is not None else float(os.environ.get(FLOOR_CACHE_LIMIT, 2000))
+        self.limit = int(mb * 1e6)
+
+    def key(self, scenario: Scenario, seed: int, beams: int | None) -> str:
+        w = scenario.world
+        parts = (repr(scenario.site), repr(w.robot), repr(w.lidar), repr(w.episode),
+                 repr(w.discs), beams, int(seed), _generator_version())  # fmt: skip
+        return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+    def get(self, scenario: Scenario, seed: int, beams: int | None) -> SiteFloor:
+        """Floor ``seed``, read back or generated (and then written)."""
+        if self.root is None:
+            return site_floor(scenario, seed, beams)
+        path = self.root / f"{self.key(scenario, seed, beams)}.pkl.z"
+        try:
+            floor = pickle.loads(zlib.decompress(path.read_bytes()))
+            os.utime(path)  # recently used: kept longest
+            return floor
+        except (OSError, zlib.error, pickle.UnpicklingError, EOFError, AttributeError):
+            pass
+        floor = site_floor(scenario, seed, beams)
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(zlib.compress(pickle.dumps(floor, protocol=5), 1))
+        os.replace(tmp, path)  # atomic: a reader sees a whole entry or none
+        self._trim()
+        return floor
+
+    def _trim(self) -> None:
+        """Remove the least recently used entries beyond the size limit."""
+        entries = []
+        for p in self.root.glob("*.pkl.z"):
+            with contextlib.suppress(OSError):
+                st = p.stat()
+                entries.append((st.st_mtime, st.st_size, p))
+        total = sum(e[1] for e in entries)
+        for _, size, p in sorted(entries):
+            if total <= self.limit:
+                break
+            with contextlib.suppress(OSError):
+                p.unlink()
+                total -= size
+
+
+def _generator_version() -> str:
+    """A digest of what a floor is computed by: deconav's sim and env sources, and the
+    libraries' versions."""
+    if not _VERSION:
+        import scipy
+        import skfmm
+
+        root = Path(__file__).resolve().parent.parent
+        h = hashlib.sha256(f"{np.__version__} {scipy.__version__} {skfmm.__version__}".encode())
+        for f in sorted([*(root / "sim").glob("*.py"), *(root / "envs").glob("*.py")]):
+            h.update(f.read_bytes())
+        _VERSION.append(h.hexdigest()[:16])
+    return _VERSION[0]
+
+
+_VERSION: list[str] = []
+
+
 def max_discs(scenario: Scenario) -> int:
     """The most moving discs a floor of ``scenario`` can have (the batch's disc rows)."""
     crowd = scenario.site.crowd
@@ -74,15 +162,16 @@ def base_seed(seed: int | None) -> int:
 _WORKER_SCENARIO: dict[str, Any] = {}
 
 
-def _init_worker(scenario: Scenario, beams: int | None) -> None:
+def _init_worker(scenario: Scenario, beams: int | None, cache: FloorCache | None) -> None:
     from deconav.sim import set_sim_threads
 
     set_sim_threads(1)  # the workers only generate floors; the cores are for training
-    _WORKER_SCENARIO.update(scenario=scenario, beams=beams)
+    _WORKER_SCENARIO.update(scenario=scenario, beams=beams, cache=cache)
 
 
 def _worker_floor(seed: int) -> SiteFloor:
-    return site_floor(_WORKER_SCENARIO["scenario"], seed, _WORKER_SCENARIO["beams"])
+    sc, beams, cache = (_WORKER_SCENARIO[k] for k in ("scenario", "beams", "cache"))
+    return site_floor(sc, seed, beams) if cache is None else cache.get(sc, seed, beams)
 
 
 class TrainingSeeds:
@@ -110,6 +199,8 @@ class FloorStream:
         beams: the env's ``beams`` option.
         workers: background processes (a floor is tens of ms of CPU, docs/sites.md "Cost").
         ahead: floors kept in preparation beyond the one asked for.
+        cache: floors read from and written to this disk cache (None: none; evaluation's
+            held-out floors are drawn again and again, training's rarely).
     """
 
     def __init__(
@@ -119,16 +210,18 @@ class FloorStream:
         beams: int | None,
         workers: int = 1,
         ahead: int = 8,
+        cache: FloorCache | None = None,
     ):
-        self.scenario, self.seeds, self.beams = scenario, seeds, beams
+        self.scenario, self.seeds, self.beams, self.cache = scenario, seeds, beams, cache
         self.ahead = max(1, int(ahead))
         self._pending: dict[int, cf.Future] = {}
         self._pool = None
         if workers > 0:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process running threads
             self._pool = cf.ProcessPoolExecutor(
-                workers, mp_context=ctx, initializer=_init_worker, initargs=(scenario, beams)
-            )
+                workers, mp_context=ctx, initializer=_init_worker,
+                initargs=(scenario, beams, cache),
+            )  # fmt: skip
 
     def seed_of(self, c: int) -> int:
         return int(self.seeds[int(c)])
@@ -139,6 +232,8 @@ class FloorStream:
     def get(self, c: int) -> SiteFloor:
         """Floor number ``c``, and the next ``ahead`` put in preparation."""
         if self._pool is None:
+            if self.cache is not None:
+                return self.cache.get(self.scenario, self.seed_of(c), self.beams)
             return site_floor(self.scenario, self.seed_of(c), self.beams)
         end = c + self.ahead + 1
         count = self._count()
