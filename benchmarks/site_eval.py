@@ -1,21 +1,24 @@
 """A site evaluation against a fixed-map one (issue 23's bar: within 2x the time).
 
     python benchmarks/site_eval.py [--model models/env2-static/ppo-sca] [--episodes 1000]
-        [--rounds 3] [--scenario site-static] [--peer-seed 1000000000]
+        [--rounds 3] [--scenario site-static] [--peer-seed 1000000016]
 
 The peer is the same evaluation (same model, same episode seeds, same episode settings) on one
-floor of the scenario: floor ``--peer-seed`` written as a map_server file with a scenario of
+floor of the scenario: floor ``--peer-seed`` (default: 7.5 x 9.4 m, the median area of the first
+60 held-out floors) written as a map_server file with a scenario of
 its own, so both runs drive episodes of the same kind and only the site run draws a floor per
 episode. Each run is ``deconav.evaluation.evaluate`` in a fresh process (imports and the numba
-cache load outside the timing), alternated site / peer for ``--rounds``; printed per run: wall
-seconds, CPU seconds of the process and of its finished children (the floor workers), the
-env-steps. The host is shared, so read the ratio of the medians, not the seconds.
+cache load outside the timing): per round the peer, the site evaluation with an empty floor
+cache (the first run: every floor generated) and again (the floors read from the cache);
+printed per run: wall seconds, CPU seconds of the process and of its finished children (the
+floor workers), the env-steps. The host is shared, so read the ratios of the medians.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -25,6 +28,7 @@ from pathlib import Path
 import yaml
 
 from deconav.envs import load_scenario
+from deconav.envs.layouts import FLOOR_CACHE
 from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
 from deconav.sim.grid import save_map_server
 
@@ -63,10 +67,11 @@ def one_floor_scenario(name: str, seed: int, where: Path) -> Path:
     return path
 
 
-def timed(scenario: str, model: str, episodes: int, seed: int) -> dict:
+def timed(scenario: str, model: str, episodes: int, seed: int, cache: str) -> dict:
+    env = {**os.environ, FLOOR_CACHE: cache}
     out = subprocess.run(
         [sys.executable, "-c", RUN, scenario, model, str(episodes), str(seed)],
-        check=True, capture_output=True, text=True,
+        check=True, capture_output=True, text=True, env=env,
     )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -77,27 +82,32 @@ def main() -> None:
     ap.add_argument("--scenario", default="site-static")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=HELD_OUT_SEED)
-    ap.add_argument("--peer-seed", type=int, default=HELD_OUT_SEED)
+    ap.add_argument("--peer-seed", type=int, default=HELD_OUT_SEED + 16)  # median floor area
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         peer = str(one_floor_scenario(args.scenario, args.peer_seed, Path(tmp)))
-        runs: dict[str, list[dict]] = {args.scenario: [], "one floor": []}
-        for _ in range(args.rounds):
-            for label, sc in ((args.scenario, args.scenario), ("one floor", peer)):
-                r = timed(sc, args.model, args.episodes, args.seed)
-                runs[label].append(r)
-                print(label, json.dumps(r), flush=True)
+        labels = ("one floor", f"{args.scenario} (first run)", f"{args.scenario} (cached)")
+        runs: dict[str, list[dict]] = {k: [] for k in labels}
+        for r in range(args.rounds):
+            cache = Path(tmp) / f"floors-{r}"  # empty: the first site run generates
+            for label, sc in zip(labels, (peer, args.scenario, args.scenario), strict=True):
+                res = timed(sc, args.model, args.episodes, args.seed, str(cache))
+                runs[label].append(res)
+                print(label, json.dumps(res), flush=True)
     med = {k: {m: statistics.median(r[m] for r in v) for m in ("wall", "cpu", "children_cpu")}
            for k, v in runs.items()}  # fmt: skip
-    site, fixed = med[args.scenario], med["one floor"]
-    print(
-        f"medians of {args.rounds}: {args.scenario} wall {site['wall']:.1f} s, "
-        f"CPU {site['cpu']:.1f} + {site['children_cpu']:.1f} s; one floor wall "
-        f"{fixed['wall']:.1f} s, CPU {fixed['cpu']:.1f} s; wall ratio "
-        f"{site['wall'] / fixed['wall']:.2f}, CPU ratio "
-        f"{(site['cpu'] + site['children_cpu']) / (fixed['cpu'] + fixed['children_cpu']):.2f}"
-    )
+    fixed = med["one floor"]
+    for label in labels[1:]:
+        site = med[label]
+        cpu = (site["cpu"] + site["children_cpu"]) / (fixed["cpu"] + fixed["children_cpu"])
+        print(
+            f"medians of {args.rounds}: {label} wall {site['wall']:.1f} s, CPU "
+            f"{site['cpu']:.1f} + {site['children_cpu']:.1f} s (floor workers); one floor wall "
+            f"{fixed['wall']:.1f} s, CPU {fixed['cpu']:.1f} s; ratios: wall "
+            f"{site['wall'] / fixed['wall']:.2f}, CPU {cpu:.2f}, CPU of the main process "
+            f"{site['cpu'] / fixed['cpu']:.2f}"
+        )
 
 
 if __name__ == "__main__":
