@@ -138,9 +138,7 @@ class BatchSim:
                     done[id(w)] = self._prepared(w)
             prepared = [done[id(w)] for w in layouts]
             self.env_slot = np.arange(n, dtype=np.int64)
-        self.slots = SlotStacks(prepared[0], len(prepared), fit=prepared)
-        for s, lay in enumerate(prepared[1:], start=1):
-            self.slots.write(s, lay)
+        self.slots = SlotStacks(prepared[0], len(prepared), fit=prepared)  # slot s: prepared[s]
         self.beam_cos = np.cos(lidar.offsets)
         self.beam_sin = np.sin(lidar.offsets)
         m = max(lay.num_discs for lay in prepared) if max_discs is None else int(max_discs)

@@ -169,7 +169,8 @@ class SlotStacks:
 
     def __init__(self, first: LayoutArrays, slots: int, fit: Sequence[LayoutArrays] = ()):
         """``slots`` slots holding ``first``, sized for ``fit`` too (layouts about to be written:
-        then no stack grows, and copies itself, while they are)."""
+        then no stack grows, and copies itself, while they are); ``fit`` of ``slots`` layouts
+        (``fit[0]`` is ``first``): slot ``s`` holds ``fit[s]``."""
         self.layouts: list[LayoutArrays] = [first] * slots
         sizes = [_sizes(lay) for lay in (first, *fit)]
         size = {k: tuple(np.max([z[k] for z in sizes], axis=0).tolist()) for k in sizes[0]}
@@ -182,8 +183,9 @@ class SlotStacks:
         self.origin = np.zeros((slots, 2))
         self.cands = np.zeros((slots, max(1, size["cands"][0]), 2))
         self.cand_range = np.zeros((slots, 3, 2), dtype=np.int64)
+        each = fit if len(fit) == slots else [first] * slots
         for s in range(slots):
-            self.write(s, first)
+            self.write(s, each[s])
 
     @property
     def num_slots(self) -> int:
