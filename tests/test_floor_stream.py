@@ -12,12 +12,14 @@ import numpy as np
 from scipy import ndimage
 
 from deconav.envs import load_scenario
+from deconav.envs.core import NavCore
 from deconav.envs.episodes import run_seeded_episodes
 from deconav.envs.layouts import (
     FLOOR_CACHE,
     FloorCache,
     FloorStream,
     TrainingSeeds,
+    base_seed,
     floor_of,
     floors_at_hand,
     site_floor,
@@ -128,3 +130,17 @@ def test_a_cached_floor_is_the_fresh_floor_and_the_cache_keeps_its_limit(tmp_pat
     entry.write_bytes(b"damaged")
     _same_floor(cache.get(sc, HELD_OUT_SEED + 1, None), read)  # generated again
     assert FloorCache("off").root is None
+
+
+def test_training_draws_its_floor_sequence_from_the_stream():
+    sc = load_scenario("site-static")
+    core = NavCore(sc, 2, seed=3, layout_episodes=1)
+    try:
+        ring = TrainingSeeds(base_seed(3))
+        assert [f.seed for f in core.site_layouts.floors] == [ring[0], ring[1]]
+        core.reset()  # every environment begins its first episode on its first floor
+        core.reset(np.array([True, False]))  # environment 0 has driven it: the next floor
+        assert [f.seed for f in core.site_layouts.floors] == [ring[2], ring[1]]
+        _same_floor(core.site_layouts.floors[0], site_floor(sc, ring[2]))
+    finally:
+        core.site_layouts.close()
