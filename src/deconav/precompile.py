@@ -42,6 +42,11 @@ def precompile() -> float:
     # The compiled tanh of the actor and critic, forward and backward.
     x = torch.zeros(2, 3, requires_grad=True)
     fast_tanh(x).sum().backward()
+    # The floor generator's (feature transform, narrow-cell checks, worker routes).
+    from deconav.envs import load_scenario
+    from deconav.envs.layouts import site_floor
+
+    site_floor(load_scenario("site-dynamic"), 0)
     # The planners' kernels (grid search, tree validity, path clean-up, clearance lookups).
     for controller in ("astar", "astar-replan", "rrt"):
         evaluate("env1-dynamic", controller, episodes=1)
