@@ -6,15 +6,24 @@ layout seed ``(base + c) mod HELD_OUT_SEED``, ``base`` a hash of the run's seed,
 run never draws a held-out floor and the sequence is a function of the seed alone: ``--resume``
 rebuilds the same floors from the counter. An environment keeps its floor for
 ``layout_episodes`` episodes (new starts, goals and movers each time), then takes the next one.
-Evaluation gives every environment the floor of its own episode seed instead.
+Evaluation gives every environment the floor of its own episode seed instead, the next
+chunk's floors prepared in the background while a chunk runs (:class:`FloorStream` over the
+episode seeds, :func:`floors_at_hand`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import hashlib
 import multiprocessing
+import os
+import pickle
+import zlib
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -51,6 +60,89 @@ def site_floor(scenario: Scenario, seed: int, beams: int | None = None) -> SiteF
     return SiteFloor(int(seed), arrays, ep.known_plan)
 
 
+FLOOR_CACHE = "DECONAV_FLOOR_CACHE"
+"""Environment variable: where an evaluation keeps its prepared floors (a directory; ``off``
+turns the cache off; unset: ``$XDG_CACHE_HOME/deconav/floors``, else ``~/.cache/...``)."""
+FLOOR_CACHE_LIMIT = "DECONAV_FLOOR_CACHE_MB"
+"""Environment variable: the cache's size limit in MB (default 2000; the oldest files go)."""
+
+
+class FloorCache:
+    """Prepared floors on disk, one compressed pickle per floor, keyed by everything a floor
+    is a function of: the scenario's recipe and world rules, the beams, the seed, and the
+    source of the generator and the versions of the libraries it calls (a new deconav or
+    NumPy / SciPy / scikit-fmm writes new entries). A floor read back is the floor written,
+    bitwise (tested); a damaged entry is generated again."""
+
+    def __init__(self, root: str | Path | None = None, limit_mb: float | None = None):
+        if root is None:
+            root = os.environ.get(FLOOR_CACHE)
+        if root is None:
+            base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+            root = Path(base) / "deconav" / "floors"
+        self.root = None if str(root).lower() in ("off", "0", "") else Path(root)
+        mb = limit_mb if limit_mb is not None else float(os.environ.get(FLOOR_CACHE_LIMIT, 2000))
+        self.limit = int(mb * 1e6)
+
+    def key(self, scenario: Scenario, seed: int, beams: int | None) -> str:
+        w = scenario.world
+        parts = (repr(scenario.site), repr(w.robot), repr(w.lidar), repr(w.episode),
+                 repr(w.discs), beams, int(seed), _generator_version())  # fmt: skip
+        return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+    def get(self, scenario: Scenario, seed: int, beams: int | None) -> SiteFloor:
+        """Floor ``seed``, read back or generated (and then written)."""
+        if self.root is None:
+            return site_floor(scenario, seed, beams)
+        path = self.root / f"{self.key(scenario, seed, beams)}.pkl.z"
+        try:
+            floor = pickle.loads(zlib.decompress(path.read_bytes()))
+            os.utime(path)  # recently used: kept longest
+            return floor
+        except (OSError, zlib.error, pickle.UnpicklingError, EOFError, AttributeError):
+            pass
+        floor = site_floor(scenario, seed, beams)
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(zlib.compress(pickle.dumps(floor, protocol=5), 1))
+        os.replace(tmp, path)  # atomic: a reader sees a whole entry or none
+        self._trim()
+        return floor
+
+    def _trim(self) -> None:
+        """Remove the least recently used entries beyond the size limit."""
+        entries = []
+        for p in self.root.glob("*.pkl.z"):
+            with contextlib.suppress(OSError):
+                st = p.stat()
+                entries.append((st.st_mtime, st.st_size, p))
+        total = sum(e[1] for e in entries)
+        for _, size, p in sorted(entries):
+            if total <= self.limit:
+                break
+            with contextlib.suppress(OSError):
+                p.unlink()
+                total -= size
+
+
+def _generator_version() -> str:
+    """A digest of what a floor is computed by: deconav's sim and env sources, and the
+    libraries' versions."""
+    if not _VERSION:
+        import scipy
+        import skfmm
+
+        root = Path(__file__).resolve().parent.parent
+        h = hashlib.sha256(f"{np.__version__} {scipy.__version__} {skfmm.__version__}".encode())
+        for f in sorted([*(root / "sim").glob("*.py"), *(root / "envs").glob("*.py")]):
+            h.update(f.read_bytes())
+        _VERSION.append(h.hexdigest()[:16])
+    return _VERSION[0]
+
+
+_VERSION: list[str] = []
+
+
 def max_discs(scenario: Scenario) -> int:
     """The most moving discs a floor of ``scenario`` can have (the batch's disc rows)."""
     crowd = scenario.site.crowd
@@ -70,60 +162,122 @@ def base_seed(seed: int | None) -> int:
 _WORKER_SCENARIO: dict[str, Any] = {}
 
 
-def _init_worker(scenario: Scenario, beams: int | None) -> None:
+def _init_worker(scenario: Scenario, beams: int | None, cache: FloorCache | None) -> None:
     from deconav.sim import set_sim_threads
 
     set_sim_threads(1)  # the workers only generate floors; the cores are for training
-    _WORKER_SCENARIO.update(scenario=scenario, beams=beams)
+    _WORKER_SCENARIO.update(scenario=scenario, beams=beams, cache=cache)
 
 
 def _worker_floor(seed: int) -> SiteFloor:
-    return site_floor(_WORKER_SCENARIO["scenario"], seed, _WORKER_SCENARIO["beams"])
+    sc, beams, cache = (_WORKER_SCENARIO[k] for k in ("scenario", "beams", "cache"))
+    return site_floor(sc, seed, beams) if cache is None else cache.get(sc, seed, beams)
+
+
+class TrainingSeeds:
+    """The layout seeds of a training run: ``(base + c) mod HELD_OUT_SEED`` for ``c = 0, 1,
+    ...`` (an endless sequence, below the held-out range)."""
+
+    def __init__(self, base: int):
+        self.base = int(base)
+
+    def __getitem__(self, c: int) -> int:
+        return (self.base + int(c)) % HELD_OUT_SEED
 
 
 class FloorStream:
-    """Floors ``base + c`` for ``c = 0, 1, ...``, generated ``ahead`` of use in ``workers``
-    background processes (0: on the calling thread, when asked).
+    """Floors ``seeds[0], seeds[1], ...`` of a site scenario, generated ``ahead`` of use in
+    ``workers`` background processes (0: on the calling thread, when asked).
+
+    A floor is a function of its seed alone, so a floor from the stream is bitwise the floor
+    :func:`site_floor` gives in this process (tested).
 
     Args:
         scenario: a site scenario.
-        base: the first layout seed (:func:`base_seed`).
+        seeds: the layout seeds in the order they are asked for: any sequence (a list, a
+            range, an array: an evaluation's episode seeds) or :class:`TrainingSeeds`.
         beams: the env's ``beams`` option.
-        workers: background processes (floor generation is 30-90 ms of CPU each).
-        ahead: floors kept in preparation.
+        workers: background processes (a floor is tens of ms of CPU, docs/sites.md "Cost").
+        ahead: floors kept in preparation beyond the one asked for.
+        cache: floors read from and written to this disk cache (None: none; evaluation's
+            held-out floors are drawn again and again, training's rarely).
     """
 
     def __init__(
-        self, scenario: Scenario, base: int, beams: int | None, workers: int = 1, ahead: int = 8
+        self,
+        scenario: Scenario,
+        seeds: Sequence[int] | TrainingSeeds,
+        beams: int | None,
+        workers: int = 1,
+        ahead: int = 8,
+        cache: FloorCache | None = None,
     ):
-        self.scenario, self.base, self.beams = scenario, int(base), beams
+        self.scenario, self.seeds, self.beams, self.cache = scenario, seeds, beams, cache
         self.ahead = max(1, int(ahead))
         self._pending: dict[int, cf.Future] = {}
         self._pool = None
         if workers > 0:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process running threads
             self._pool = cf.ProcessPoolExecutor(
-                workers, mp_context=ctx, initializer=_init_worker, initargs=(scenario, beams)
-            )
+                workers, mp_context=ctx, initializer=_init_worker,
+                initargs=(scenario, beams, cache),
+            )  # fmt: skip
 
     def seed_of(self, c: int) -> int:
-        return (self.base + int(c)) % HELD_OUT_SEED
+        return int(self.seeds[int(c)])
+
+    def _count(self) -> int | None:
+        return len(self.seeds) if hasattr(self.seeds, "__len__") else None
 
     def get(self, c: int) -> SiteFloor:
         """Floor number ``c``, and the next ``ahead`` put in preparation."""
         if self._pool is None:
+            if self.cache is not None:
+                return self.cache.get(self.scenario, self.seed_of(c), self.beams)
             return site_floor(self.scenario, self.seed_of(c), self.beams)
-        for k in range(c, c + self.ahead + 1):
+        end = c + self.ahead + 1
+        count = self._count()
+        for k in range(c, end if count is None else min(end, count)):
             if k not in self._pending:
                 self._pending[k] = self._pool.submit(_worker_floor, self.seed_of(k))
         for k in [k for k in self._pending if k < c]:  # skipped (after a resume): drop them
             self._pending.pop(k).cancel()
         return self._pending.pop(c).result()
 
-    def close(self) -> None:
+    def close(self, wait: bool = False) -> None:
+        """Stop the workers (``wait``: until they have exited; the floors pending are dropped)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool.shutdown(wait=wait, cancel_futures=True)
             self._pool = None
+
+    def __enter__(self) -> FloorStream:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close(wait=True)
+
+
+_AT_HAND: dict[tuple[int, int | None, int], SiteFloor] = {}
+
+
+@contextlib.contextmanager
+def floors_at_hand(scenario: Scenario, floors: Iterable[SiteFloor], beams: int | None):
+    """Within the block, a :class:`SiteLayouts` of ``scenario`` (this object) with ``beams``
+    that needs one of these floors takes it instead of generating it again (an evaluation's
+    prefetched floors reach the batch so, :func:`deconav.envs.episodes.run_seeded_episodes`)."""
+    keys = [(id(scenario), beams, f.seed) for f in floors]
+    _AT_HAND.update(zip(keys, floors, strict=True))
+    try:
+        yield
+    finally:
+        for k in keys:
+            _AT_HAND.pop(k, None)
+
+
+def floor_of(scenario: Scenario, seed: int, beams: int | None) -> SiteFloor:
+    """Floor ``seed``: the one at hand (:func:`floors_at_hand`), else generated now."""
+    floor = _AT_HAND.get((id(scenario), beams, int(seed)))
+    return floor if floor is not None else site_floor(scenario, seed, beams)
 
 
 class SiteLayouts:
@@ -157,7 +311,7 @@ class SiteLayouts:
         self.counter = 0
         self.episodes = np.zeros(num_envs, dtype=np.int64)  # episodes begun on the current floor
         if self.fixed:
-            self.floors = [site_floor(scenario, int(s), beams) for s in layout_seeds]
+            self.floors = [floor_of(scenario, int(s), beams) for s in layout_seeds]
         else:
             self.restart(seed)
 
@@ -165,7 +319,8 @@ class SiteLayouts:
         """Training: start the floor sequence of run seed ``seed`` again (floors ``0 .. N - 1``
         now); returns every environment with its new floor."""
         self.close()
-        self.stream = FloorStream(self.scenario, base_seed(seed), self.beams, self.workers)
+        seeds = TrainingSeeds(base_seed(seed))
+        self.stream = FloorStream(self.scenario, seeds, self.beams, self.workers)
         self.floors = [self.stream.get(c) for c in range(self.num_envs)]
         self.counter = self.num_envs
         self.episodes[:] = 0

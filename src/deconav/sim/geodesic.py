@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 import skfmm
-from scipy import ndimage
 
+from deconav.sim.distance import distance_to_obstacles
 from deconav.sim.grid import OccupancyGrid
 from deconav.sim.limits import MAX_MAP_CELLS, check_at_most
 
@@ -53,23 +53,26 @@ class GeodesicField:
             raise ValueError("no drivable cell: the map is fully blocked at this clearance")
         # Blocked cells take the value of their nearest drivable cell plus the distance to it,
         # so lookups just inside an inflated obstacle (a robot touching it) stay meaningful.
-        dist, idx = ndimage.distance_transform_edt(self.blocked, return_indices=True)
+        dist, idx = distance_to_obstacles(self.blocked)  # SciPy's transform, bitwise
         self._blocked_flat = np.flatnonzero(self.blocked)
         self._nearest_flat = np.ravel_multi_index(tuple(idx), self.shape).ravel()[
             self._blocked_flat
         ]
         self._near_d = (dist * res).ravel()[self._blocked_flat]
 
-    def compute(self, gx: float, gy: float) -> np.ndarray:
+    def compute(self, gx: float, gy: float, within: float = 0.0) -> np.ndarray:
         """Distance map (metres, float32, ``shape``) from every cell to the goal ``(gx, gy)``.
 
-        Cells cut off from the goal get ``inf``.
+        Cells cut off from the goal get ``inf``. ``within`` > 0: march only about this far
+        (m) from the goal; the cells not reached get ``inf``, the others their value of the
+        whole march, bitwise (fast marching freezes cells in order of distance: this stops it
+        early, and every cell up to ``within - res`` is reached).
         """
         straight = np.hypot(self.X - gx, self.Y - gy)
         phi = straight - 0.75 * self.res
         if (phi >= 0).all():  # the goal between cell centres: make sure a zero contour exists
             phi = phi - phi.min() - 1e-9
-        d = skfmm.distance(np.ma.MaskedArray(phi, self.blocked), dx=self.res)
+        d = skfmm.distance(np.ma.MaskedArray(phi, self.blocked), dx=self.res, narrow=within)
         field = np.where(np.ma.getmaskarray(d), np.inf, np.ma.getdata(d))
         field = np.where(phi < 0, straight, field + 0.75 * self.res)
         flat = field.reshape(-1)  # blocked cells: their nearest drivable cell's value + distance
