@@ -76,3 +76,21 @@ def test_the_env2_lookahead_policy_does_what_its_record_says():
     assert recorded >= 0.9
     ev = evaluate("env2-dynamic", str(d), episodes=200, seed=0)
     assert ev.summary()["success_rate"] >= recorded - 0.08
+
+
+def test_the_generalist_is_traceable_and_drives_held_out_floors_as_recorded():
+    """The generalist (issue 23): trained on generated floors only, its record on held-out
+    floors (seeds from 1e9) re-measured on the first 40 episodes; its observation uses one
+    goal scale on every map and the path hint of the known plan."""
+    from deconav.envs.sites import HELD_OUT_SEED
+
+    d = MODELS / "sites" / "generalist"
+    info = json.loads((d / "info.json").read_text())
+    assert info["scenario"] == "site-dynamic" and info["seed"] == 0 and len(info["commit"]) == 40
+    assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
+    record = json.loads((d / "eval.json").read_text())
+    assert record["scenario"] == "site-static" and record["seed"] >= HELD_OUT_SEED
+    options = load_policy(d).env_options()
+    assert options["goal_scale"] == 10.0 and options["path_hint"] and options["action_lookahead"]
+    ev = evaluate("site-static", str(d), episodes=40, seed=record["seed"])
+    assert ev.summary()["success_rate"] >= record["success_rate"] - 0.15
