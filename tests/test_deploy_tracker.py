@@ -8,9 +8,9 @@ import numpy as np
 
 from deconav.deploy.navigator import Navigator
 from deconav.deploy.simfeed import TurtleBotScan, sim_obstacles, sim_odometry, sim_scan
-from deconav.deploy.tracker import LidarTracker
 from deconav.envs.core import NavCore
 from deconav.envs.scenario import load_scenario
+from deconav.envs.tracking import LidarTracker
 
 MODEL = "models/env1-dynamic/ppo-sca-lookahead"
 

@@ -18,6 +18,7 @@ compiled = {}
 # compile them in: a Python call would be a signature of its own that nothing in deconav uses.
 helpers = {"deconav.sim.kernels.bounce", "deconav.sim.kernels.unicycle_step"}
 for name in ("deconav.sim.kernels", "deconav.envs.observe", "deconav.envs.lookahead",
+             "deconav.envs.tracking",
              "deconav.planners.astar", "deconav.planners.rrt"):
     for attr, fn in vars(importlib.import_module(name)).items():
         # Public kernels are the ones called from Python; private and always-inlined ones

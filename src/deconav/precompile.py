@@ -29,7 +29,9 @@ def precompile() -> float:
         # smallest batch that uses the thread pool) and a reset of all 16.
         for threads in (1, None):
             set_sim_threads(threads)
-            env = DecoNavVectorEnv("env1-dynamic", num_envs=16, seed=0, action_lookahead=2)
+            env = DecoNavVectorEnv(
+                "env1-dynamic", num_envs=16, seed=0, action_lookahead=2, obstacle_source="tracker"
+            )
             env.reset(seed=0)
             for _ in range(3):
                 env.step(env.action_space.sample())

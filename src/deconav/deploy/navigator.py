@@ -10,7 +10,7 @@ of view that covers the model's beams; resampled conservatively, see :mod:`decon
 The observation is built by :meth:`deconav.envs.core.NavCore.sense_frame`, the code the
 simulator's environments use, so a model sees on the robot what it saw in training. Between calls
 the navigator keeps what the model needs: the frame stack, the previous command and, for models
-that read moving obstacles, the lidar tracker's tracks (:mod:`deconav.deploy.tracker`).
+that read moving obstacles, the lidar tracker's tracks (:mod:`deconav.envs.tracking`).
 
 Frames: the model's lidar is at the robot's centre with beam 0 straight ahead; a scanner mounted
 elsewhere is described by ``laser_pose`` in the base frame. Models with map cues (``path_hint``,
@@ -72,7 +72,7 @@ class Navigator:
         laser_pose: ``(x, y, yaw)`` of the scanner in the base frame (m, rad).
         max_age: a scan or odometry older than this (s) at ``now`` stops the robot.
         tracker: for models that read moving obstacles: track them from the scan
-            (:class:`~deconav.deploy.tracker.LidarTracker`) when :meth:`command` is given none.
+            (:class:`~deconav.envs.tracking.LidarTracker`) when :meth:`command` is given none.
     """
 
     def __init__(
@@ -102,7 +102,7 @@ class Navigator:
         self.reads_obstacles = bool(cfg.obstacle_tracks or cfg.action_lookahead)
         self.tracker = None
         if self.reads_obstacles and tracker:
-            from deconav.deploy.tracker import LidarTracker
+            from deconav.envs.tracking import LidarTracker
 
             self.tracker = LidarTracker(self.core.world, self.period)
         self.status = DRIVING

@@ -28,6 +28,7 @@ from deconav.envs.observe import (
 from deconav.envs.options import TRACK_VALUES, EnvOptions, ObservationLayout, check_options
 from deconav.envs.reward import RewardConfig, reward_config
 from deconav.envs.scenario import Scenario, load_scenario
+from deconav.envs.tracking import TrackerBatch
 from deconav.errors import ConfigError, DecoNavError
 from deconav.sim import BatchSim
 from deconav.sim.geodesic import GeodesicField
@@ -147,6 +148,14 @@ class NavCore:
         self.phi = np.zeros((n, 3))  # potentials of the current state, by term
         self.ep_return = np.zeros(n)
         self.ep_length = np.zeros(n, dtype=np.int64)
+        #: Where the observation reads the moving discs (``disc_pos``, ``disc_vel``,
+        #: ``disc_radius``, ``disc_active``): the simulator, or a tracker per environment on its
+        #: own scan (``obstacle_source``).
+        self.obstacle_states: Any = self.sim
+        self.trackers = None
+        if cfg.obstacle_source == "tracker":
+            self.trackers = TrackerBatch(world, n, world.episode.dt)
+            self.obstacle_states = self.trackers
 
     # -- actions -------------------------------------------------------------------------------
 
@@ -221,9 +230,10 @@ class NavCore:
 
     def tracked_discs(self, rows: np.ndarray | slice) -> tuple[np.ndarray, np.ndarray]:
         """``(surface distance, seen)`` of every moving disc, ``(n, m)`` each: seen = active and
-        its surface within the lidar's range (what a tracker reports; occlusion ignored)."""
-        s = self.sim
-        rel = s.disc_pos[rows] - s.pose[rows, None, :2]
+        its surface within the lidar's range (what a tracker reports; occlusion ignored), of
+        :attr:`obstacle_states`."""
+        s = self.obstacle_states
+        rel = s.disc_pos[rows] - self.sim.pose[rows, None, :2]
         surface = np.hypot(rel[..., 0], rel[..., 1]) - s.disc_radius
         return surface, s.disc_active[rows] & (surface <= self.world.lidar.range_max)
 
@@ -233,8 +243,8 @@ class NavCore:
         """The ``(n, 5 k)`` track values of :attr:`EnvConfig.obstacle_tracks`, nearest first;
         ``tracked`` is :meth:`tracked_discs` of ``rows`` if already at hand."""
         k = self.config.obstacle_tracks
-        s = self.sim
-        pose = s.pose[rows]
+        s = self.obstacle_states
+        pose = self.sim.pose[rows]
         n = len(pose)
         out = np.zeros((n, k, self.TRACK_VALUES), dtype=np.float32)
         if s.disc_pos.shape[1] == 0:
@@ -263,7 +273,7 @@ class NavCore:
         robot stays clear after each discrete action (:mod:`deconav.envs.lookahead`), then as
         many again if discs may turn back (``lookahead_turnback``); ``seen`` is the tracker's
         flags of ``rows`` (:meth:`tracked_discs`) if already at hand."""
-        s, robot, cfg = self.sim, self.world.robot, self.config
+        s, o, robot, cfg = self.sim, self.obstacle_states, self.world.robot, self.config
         out = np.empty((len(rows), self.lookahead_values), dtype=np.float32)
         if seen is None:
             seen = self.tracked_discs(rows)[1]
@@ -273,8 +283,8 @@ class NavCore:
             turnback=cfg.lookahead_turnback, reflect=cfg.lookahead_reflect,
             dt=self.world.episode.dt, v_max=robot.v_max, w_max=robot.w_max, dv_max=s.dv_max,
             dw_max=s.dw_max, clear=s.clear_field, ox=s.origin[0], oy=s.origin[1], res=s.res,
-            inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=s.disc_pos,
-            disc_vel=s.disc_vel, disc_radius=s.disc_radius, seen=seen, out=out,
+            inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=o.disc_pos,
+            disc_vel=o.disc_vel, disc_radius=o.disc_radius, seen=seen, out=out,
         )  # fmt: skip
         action_survival(*kernel_args(ACTION_SURVIVAL_ARGS, values))
         return out
@@ -317,8 +327,9 @@ class NavCore:
         s.clearance[0] = float(np.min(ranges))  # the reward's potentials only, not the frame
         self.prev_cmd[0] = prev_cmd
         d = np.zeros((0, 5)) if discs is None else np.asarray(discs, dtype=np.float64)
-        s.disc_pos, s.disc_vel = d[None, :, 0:2].copy(), d[None, :, 2:4].copy()
-        s.disc_radius, s.disc_active = d[:, 4].copy(), np.ones((1, len(d)), dtype=bool)
+        o = self.obstacle_states  # the navigator's own tracker gives the discs
+        o.disc_pos, o.disc_vel = d[None, :, 0:2].copy(), d[None, :, 2:4].copy()
+        o.disc_radius, o.disc_active = d[:, 4].copy(), np.ones((1, len(d)), dtype=bool)
         return self._observe(self._every[:1])[0][0]
 
     def _potentials(self, rows: np.ndarray | slice) -> np.ndarray:
@@ -337,6 +348,7 @@ class NavCore:
         """New episodes where ``mask`` (all if None); their observations are refreshed."""
         self.sim.reset(mask)
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        self._track(rows, new_episode=True)
         self.prev_cmd[rows] = 0.0
         if self.geodesic is not None:
             for i in rows:
@@ -345,6 +357,16 @@ class NavCore:
         self.ep_length[rows] = 0
         frame, self.phi[rows] = self._observe(rows)
         self.obs[rows] = np.tile(frame, self.config.frame_stack)
+
+    def _track(self, rows: np.ndarray, new_episode: bool = False) -> None:
+        """Fold the current scans of ``rows`` into their trackers (``obstacle_source:
+        tracker``; new episodes start with no tracks). Once per control period, not per
+        observation: a tracker's filter advances with every scan."""
+        if self.trackers is not None:
+            if new_episode:
+                self.trackers.reset(rows)
+            s = self.sim
+            self.trackers.update(rows, s.ranges, s.pose, s.steps)
 
     def goal_distance_for_reward(self, rows: np.ndarray | slice) -> np.ndarray:
         """The distance in the progress potential: straight-line, or geodesic if configured."""
@@ -361,6 +383,7 @@ class NavCore:
         cmd = self.commands(actions)
         sim = self.sim
         sim.step(cmd)
+        self._track(self._every)
         self.prev_cmd[:] = cmd
         cfg = self.config.reward
         frame, phi_next = self._observe(self._every)
@@ -398,18 +421,29 @@ class NavCore:
         names = self._CORE_STATE + (("geodesic_maps",) if self.geodesic is not None else ())
         state = {f"core.{k}": getattr(self, k).copy() for k in names}
         state.update({f"sim.{k}": getattr(self.sim, k).copy() for k in self._SIM_STATE})
+        if self.trackers is not None:  # tracks vary in number: restored by the trackers
+            state.update({f"tracker.{k}": v for k, v in self.trackers.get_state().items()})
         return state
 
     def set_state(self, state: Mapping[str, np.ndarray]) -> None:
         """Continue exactly where :meth:`get_state` was taken (same scenario and num_envs)."""
+        tracker = {k.partition(".")[2]: v for k, v in state.items() if k.startswith("tracker.")}
+        if tracker and self.trackers is None:
+            raise ValueError("state has tracker.* arrays; this core's obstacle_source is truth")
         for key, value in state.items():
             owner, _, name = key.partition(".")
+            if owner == "tracker":
+                continue
             target = self if owner == "core" else self.sim
             current = getattr(target, name)
             value = np.asarray(value)
             if value.shape != current.shape:
                 raise ValueError(f"state {key}: shape {value.shape}, expected {current.shape}")
             current[...] = value.view(current.dtype) if value.dtype != current.dtype else value
+        if self.trackers is not None:
+            if not tracker:
+                raise ValueError("state has no tracker.* arrays; obstacle_source is tracker")
+            self.trackers.set_state(tracker)
 
     def episode_stats(self, rows: np.ndarray, outcome: np.ndarray) -> dict[str, np.ndarray]:
         """Summary of the episodes ending in ``rows`` (call before resetting them)."""

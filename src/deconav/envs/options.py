@@ -55,6 +55,14 @@ class EnvOptions:
     tracked discs (as ``obstacle_tracks``) at constant velocity (:mod:`deconav.envs.lookahead`,
     a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
     discrete actions only; 0 = off."""
+    obstacle_source: str = "truth"
+    """Where ``obstacle_tracks`` and ``action_lookahead`` read the moving obstacles: ``truth``,
+    the simulator's disc states (every active disc within range, occlusion ignored); or
+    ``tracker``, what a lidar tracker estimates from each environment's own scan
+    (:class:`~deconav.envs.tracking.TrackerBatch`: returns the static map does not explain,
+    clustered, constant-velocity Kalman tracks, radius the scenario's largest disc's), the
+    navigator's tracker on a robot (:mod:`deconav.deploy.navigator`): train on what the robot
+    will see."""
     lookahead_switch: bool = False
     """With ``action_lookahead``: after each action's first step, the best of all actions may be
     held for the rest of the horizon (is there a way out after this action?), instead of the
@@ -99,6 +107,10 @@ def check_options(options: EnvOptions, source: str | Path | None = None, prefix:
          "needs action_lookahead > 0"),
         (o.action_lookahead or not o.lookahead_reflect, "lookahead_reflect",
          "needs action_lookahead > 0"),
+        (o.obstacle_source in ("truth", "tracker"), "obstacle_source",
+         "use 'truth' or 'tracker'"),
+        (o.obstacle_source == "truth" or o.obstacle_tracks or o.action_lookahead,
+         "obstacle_source", "'tracker' needs obstacle_tracks or action_lookahead > 0"),
         (o.lidar_scale in ("linear", "log"), "lidar_scale", "use 'linear' or 'log'"),
         (len(o.linear_levels) >= 1, "linear_levels", "needs at least one velocity"),
         (len(o.angular_levels) >= 1, "angular_levels", "needs at least one velocity"),

@@ -1,0 +1,391 @@
+"""A lidar tracker of moving obstacles on a known map: what the models that read obstacle tracks
+(``obstacle_tracks``, ``action_lookahead``) need on a robot, from the scan alone.
+
+    returns --> not explained by the map --> clusters --> disc centres --> associated to tracks
+            --> constant-velocity Kalman filter per track --> (x, y, vx, vy, radius)
+
+* A return is the map's if the static map's clearance at it is below ``static_tolerance`` plus
+  four standard deviations of the scanner's range noise (``range_noise`` times the range).
+* Returns closer than ``cluster_gap`` to each other form one cluster (single linkage).
+* A cluster's centre: each return pushed ``radius`` further along its ray (a return lies on the
+  near side of a disc), averaged.
+* Clusters are assigned to the tracks' predictions by the Hungarian method on distance, within
+  ``gate``; an unassigned cluster starts a track (velocity 0, uncertain); a track unseen for more
+  than ``max_misses`` updates (occluded, or gone) or predicted beyond the lidar's range is dropped.
+* Each track is a constant-velocity Kalman filter (state x, y, vx, vy; white-acceleration process
+  noise ``accel_std``, position measurements of ``meas_std``).
+
+Positions are in the frame of the pose given to :meth:`LidarTracker.update` (the map's).
+
+One home for both users: :class:`TrackerBatch` runs one tracker per environment of a
+:class:`~deconav.envs.core.NavCore` on that environment's own scan (the env option
+``obstacle_source: tracker``, so a model trains on what it will see on a robot), and
+:class:`~deconav.deploy.navigator.Navigator` runs one on a robot's scan.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.optimize import linear_sum_assignment
+
+from deconav.sim import BatchSim
+from deconav.sim.kernels import clearance_at, clearance_many
+from deconav.sim.world import WorldSpec
+
+__all__ = ["LidarTracker", "TrackerBatch"]
+
+
+@njit(cache=True)
+def _cluster_centres(points, behind, gap):
+    """Single-linkage clusters of ``points (k, 2)`` (closer than ``gap``: one cluster), and
+    the mean of ``behind`` (the same returns pushed to the disc centre) over each, ``(c, 2)``,
+    clusters in the order of their first point. A scan has at most a few hundred returns, so
+    the k^2 pairs are cheaper than a k-d tree and a sparse graph (0.6 ms a call in SciPy)."""
+    k = points.shape[0]
+    parent = np.arange(k)
+    gap2 = gap * gap
+    for a in range(k):
+        for b in range(a + 1, k):
+            dx = points[a, 0] - points[b, 0]
+            dy = points[a, 1] - points[b, 1]
+            if dx * dx + dy * dy < gap2:
+                ra, rb = a, b
+                while parent[ra] != ra:
+                    ra = parent[ra]
+                while parent[rb] != rb:
+                    rb = parent[rb]
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)  # the root is the cluster's first point
+    label = np.full(k, -1)
+    sums = np.zeros((k, 2))
+    count = np.zeros(k)
+    c = 0
+    for a in range(k):
+        r = a
+        while parent[r] != r:
+            r = parent[r]
+        if label[r] < 0:
+            label[r] = c
+            c += 1
+        j = label[r]
+        sums[j, 0] += behind[a, 0]
+        sums[j, 1] += behind[a, 1]
+        count[j] += 1.0
+    out = np.empty((c, 2))
+    for j in range(c):
+        out[j, 0] = sums[j, 0] / count[j]
+        out[j, 1] = sums[j, 1] / count[j]
+    return out
+
+
+class LidarTracker:
+    """Tracks of moving obstacles from successive scans of one robot.
+
+    Args:
+        world: the known map (its clearance field) and lidar range; the disc radius defaults to
+            the largest of its moving obstacles (0.15 m if it has none).
+        dt: the default time between updates (s), when scans carry no stamp.
+        radius: the radius reported for every track (m); None: from ``world``.
+        static_tolerance: returns within this distance of the map are the map's (m), plus
+            four standard deviations of the range noise.
+        range_noise: the scanner's range noise, relative (0.01 = 1 % of the range).
+        cluster_gap: returns closer than this belong to one obstacle (m).
+        gate: farthest a cluster may be from a track's prediction to update it (m).
+        max_misses: updates a track survives unseen.
+        meas_std: standard deviation of a cluster centre (m).
+        accel_std: standard deviation of the obstacles' acceleration (m/s^2).
+        confirm: times a track must be seen before it is reported.
+    """
+
+    def __init__(
+        self,
+        world: WorldSpec,
+        dt: float = 0.2,
+        radius: float | None = None,
+        static_tolerance: float = 0.08,
+        range_noise: float = 0.01,
+        cluster_gap: float = 0.25,
+        gate: float = 0.4,
+        max_misses: int = 3,
+        meas_std: float = 0.04,
+        accel_std: float = 1.0,
+        confirm: int = 2,
+    ):
+        sim = BatchSim(world, 1, seed=0)
+        self._clear = sim.clear_field
+        self._origin = sim.origin
+        self._inv_res = 1.0 / sim.res
+        self.range_max = world.lidar.range_max
+        self.radius = (
+            radius if radius is not None else max((d.radius for d in world.discs), default=0.15)
+        )
+        self.dt = dt
+        self.static_tolerance = static_tolerance
+        self.range_noise = range_noise
+        self.confirm = confirm
+        self.cluster_gap = cluster_gap
+        self.gate = gate
+        self.max_misses = max_misses
+        self.meas_var = meas_std**2
+        self.accel_var = accel_std**2
+        self.reset()
+
+    def reset(self) -> None:
+        """Drop every track."""
+        self.x = np.zeros((0, 4))  # x, y, vx, vy
+        self.P = np.zeros((0, 4, 4))
+        self.misses = np.zeros(0, dtype=np.int64)
+        self.hits = np.zeros(0, dtype=np.int64)
+        self.last_stamp: float | None = None  # of the last update's scan
+
+    def off_map(self, points: np.ndarray, ranges: np.ndarray | float = 0.0) -> np.ndarray:
+        """The mask of world ``points`` ``(k, 2)``, measured at ``ranges``, that the static map
+        does not explain."""
+        if not len(points):
+            return np.zeros(0, dtype=bool)
+        clear = clearance_many(
+            self._clear, self._origin[0], self._origin[1], self._inv_res,
+            np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1]),
+        )  # fmt: skip
+        return clear > self.static_tolerance + 4.0 * self.range_noise * np.asarray(ranges)
+
+    def detect(self, points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
+        return detect_discs(
+            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
+            np.asarray(pose, dtype=np.float64), self._clear, self._origin[0], self._origin[1],
+            self._inv_res, self.static_tolerance, 4.0 * self.range_noise, self.radius,
+            self.cluster_gap,
+        )  # fmt: skip
+
+    def update(
+        self, points: np.ndarray, pose: np.ndarray, stamp: float | None = None
+    ) -> np.ndarray:
+        """Fold in one scan's returns ``(k, 2)`` (base frame) taken at ``pose`` (x, y, theta).
+
+        Returns the current tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``, world frame.
+        """
+        dt = (
+            self.dt
+            if stamp is None or self.last_stamp is None
+            else max(stamp - self.last_stamp, 0.0)
+        )
+        self.last_stamp = stamp
+        pose = np.asarray(pose, dtype=np.float64)
+        kalman_predict(self.x, self.P, dt, self.accel_var)
+        z = self.detect(points, pose)
+        rows, cols = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        if len(self.x) and len(z):
+            cost = np.hypot(*(self.x[:, None, :2] - z[None]).transpose(2, 0, 1))
+            rows, cols = linear_sum_assignment(np.where(cost <= self.gate, cost, 1e6))
+            ok = cost[rows, cols] <= self.gate
+            rows, cols = rows[ok].astype(np.int64), cols[ok].astype(np.int64)
+        self.x, self.P, self.misses, self.hits = kalman_update(
+            self.x, self.P, self.misses, self.hits, z, rows, cols, self.meas_var, pose,
+            self.radius, self.range_max, self.max_misses,
+        )  # fmt: skip
+        return self.tracks()
+
+    @property
+    def confirmed(self) -> np.ndarray:
+        """Which of the internal tracks are reported (seen ``confirm`` times)."""
+        return self.hits >= self.confirm
+
+    def tracks(self) -> np.ndarray:
+        """The confirmed tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``."""
+        x = self.x[self.confirmed]
+        out = np.empty((len(x), 5))
+        out[:, :4], out[:, 4] = x, self.radius
+        return out
+
+
+# The tracker's arithmetic, compiled: in NumPy one update of a few tracks is some fifty small
+# array operations (0.6 ms), paid per environment and step when training on tracker output.
+
+
+@njit(cache=True)
+def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap):
+    """Disc centres ``(c, 2)`` in the world from base-frame returns ``points (k, 2)`` at
+    ``pose``: the returns whose static-map clearance exceeds ``tolerance + noise4 * range``,
+    each pushed ``radius`` further along its ray, averaged per cluster (:func:`_cluster_centres`)."""
+    k = points.shape[0]
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    world = np.empty((k, 2))
+    behind = np.empty((k, 2))
+    n = 0
+    for a in range(k):
+        px, py = points[a, 0], points[a, 1]
+        wx = pose[0] + c * px - s * py
+        wy = pose[1] + s * px + c * py
+        r = math.hypot(px, py)
+        if clearance_at(clear, ox, oy, inv_res, wx, wy) <= tolerance + noise4 * r:
+            continue  # the map's
+        d = max(math.hypot(wx - pose[0], wy - pose[1]), 1e-9)
+        world[n, 0], world[n, 1] = wx, wy
+        behind[n, 0] = wx + radius * (wx - pose[0]) / d
+        behind[n, 1] = wy + radius * (wy - pose[1]) / d
+        n += 1
+    return _cluster_centres(world[:n], behind[:n], gap)
+
+
+@njit(cache=True)
+def kalman_predict(x, P, dt, accel_var):
+    """Every track's constant-velocity prediction ``dt`` ahead, in place: ``x = F x``,
+    ``P = F P F^T + Q`` with white-acceleration noise (per axis ``[[dt^4/4, dt^3/2], [., dt^2]]``
+    times ``accel_var``)."""
+    q = np.array([0.25 * dt**4, 0.5 * dt**3, dt * dt]) * accel_var
+    for t in range(x.shape[0]):
+        for a in range(2):  # x then y: position a, velocity a + 2
+            x[t, a] += dt * x[t, a + 2]
+        # P F^T (column a += dt * column a + 2), then F (P F^T) (row a += dt * row a + 2).
+        for a in range(2):
+            for r in range(4):
+                P[t, r, a] += dt * P[t, r, a + 2]
+        for a in range(2):
+            for col in range(4):
+                P[t, a, col] += dt * P[t, a + 2, col]
+        for a in range(2):
+            P[t, a, a] += q[0]
+            P[t, a, a + 2] += q[1]
+            P[t, a + 2, a] += q[1]
+            P[t, a + 2, a + 2] += q[2]
+
+
+@njit(cache=True)
+def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, range_max,
+                  max_misses):  # fmt: skip
+    """Tracks ``rows`` corrected by the position measurements ``z[cols]``, one new track per
+    unassigned measurement (velocity 0 with 0.3 m/s deviation), and the tracks unseen for more
+    than ``max_misses`` updates or predicted beyond the lidar's range dropped. Returns the new
+    ``(x, P, misses, hits)``: the surviving tracks in order, then the new ones."""
+    m, nz = x.shape[0], z.shape[0]
+    seen = np.zeros(m, dtype=np.bool_)
+    used = np.zeros(nz, dtype=np.bool_)
+    for q in range(rows.shape[0]):
+        t, j = rows[q], cols[q]
+        seen[t] = used[j] = True
+        s00, s01, s11 = P[t, 0, 0] + meas_var, P[t, 0, 1], P[t, 1, 1] + meas_var
+        det = s00 * s11 - s01 * P[t, 1, 0]
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -P[t, 1, 0] / det, s00 / det
+        K = np.empty((4, 2))
+        for r in range(4):
+            K[r, 0] = P[t, r, 0] * i00 + P[t, r, 1] * i10
+            K[r, 1] = P[t, r, 0] * i01 + P[t, r, 1] * i11
+        e0, e1 = z[j, 0] - x[t, 0], z[j, 1] - x[t, 1]
+        top = P[t, :2, :].copy()
+        for r in range(4):
+            x[t, r] += K[r, 0] * e0 + K[r, 1] * e1
+            for col in range(4):
+                P[t, r, col] -= K[r, 0] * top[0, col] + K[r, 1] * top[1, col]
+    total = m + nz - rows.shape[0]
+    nx, nP = np.empty((total, 4)), np.empty((total, 4, 4))
+    nm, nh = np.empty(total, dtype=np.int64), np.empty(total, dtype=np.int64)
+    n = 0
+    for t in range(m + nz):
+        if t < m:
+            miss, hit = (0, hits[t] + 1) if seen[t] else (misses[t] + 1, hits[t])
+            nx[n], nP[n] = x[t], P[t]
+        elif not used[t - m]:
+            miss, hit = 0, 1
+            nx[n, 0], nx[n, 1], nx[n, 2], nx[n, 3] = z[t - m, 0], z[t - m, 1], 0.0, 0.0
+            nP[n] = 0.0
+            nP[n, 0, 0] = nP[n, 1, 1] = meas_var
+            nP[n, 2, 2] = nP[n, 3, 3] = 0.3**2
+        else:
+            continue
+        far = math.hypot(nx[n, 0] - pose[0], nx[n, 1] - pose[1]) - radius > range_max
+        if miss <= max_misses and not far:
+            nm[n], nh[n] = miss, hit
+            n += 1
+    return nx[:n].copy(), nP[:n].copy(), nm[:n].copy(), nh[:n].copy()
+
+
+class TrackerBatch:
+    """One :class:`LidarTracker` per environment of a batch, fed each environment's own lidar
+    beams: the moving obstacles as a robot's tracker reports them, in the layout of
+    :class:`~deconav.sim.BatchSim`'s discs (``disc_pos``, ``disc_vel``, ``disc_radius``,
+    ``disc_active``), so that the observation reads either through the same code.
+
+    A beam is a return when it reads less than the lidar's range (the simulator reports no
+    return as ``range_max``, a robot's driver as ``inf``: :func:`deconav.deploy.simfeed.sim_scan`),
+    and each update is stamped ``steps * dt`` as the navigator's scans are in
+    :func:`deconav.deploy.simfeed.drive_episodes`, so the two track identically.
+
+    Args:
+        world: the known map, the lidar (beams, range) and the discs' radius (see
+            :class:`LidarTracker`).
+        num_envs: environments (one tracker each).
+        dt: the control period (s).
+    """
+
+    def __init__(self, world: WorldSpec, num_envs: int, dt: float):
+        self.trackers = [LidarTracker(world, dt) for _ in range(num_envs)]
+        self.dt = dt
+        lidar = world.lidar
+        self.range_min, self.range_max = lidar.range_min, lidar.range_max
+        angles = np.arange(lidar.beams) * (2.0 * math.pi / lidar.beams)  # as a LaserScan's rays
+        self._cos, self._sin = np.cos(angles), np.sin(angles)
+        self._tracks = [np.zeros((0, 5)) for _ in range(num_envs)]
+        self._report()
+
+    def reset(self, rows: np.ndarray) -> None:
+        """Drop the tracks of environments ``rows`` (their new episodes)."""
+        for i in rows:
+            self.trackers[i].reset()
+            self._tracks[i] = np.zeros((0, 5))
+        self._report()
+
+    def update(
+        self, rows: np.ndarray, ranges: np.ndarray, pose: np.ndarray, steps: np.ndarray
+    ) -> None:
+        """Fold in the scans of environments ``rows``: ``ranges (N, beams)`` at ``pose (N, 3)``
+        after ``steps (N,)`` control periods of their episodes."""
+        for i in rows:
+            r = ranges[i].astype(np.float64)
+            hit = (r >= self.range_min) & (r < self.range_max)
+            points = np.empty((int(hit.sum()), 2))
+            points[:, 0], points[:, 1] = r[hit] * self._cos[hit], r[hit] * self._sin[hit]
+            pose_i = np.array(pose[i], dtype=np.float64)
+            self._tracks[i] = self.trackers[i].update(points, pose_i, float(steps[i]) * self.dt)
+        self._report()
+
+    def _report(self) -> None:
+        """The confirmed tracks as ``BatchSim``'s disc arrays, padded with inactive rows."""
+        n, k = len(self._tracks), max((len(t) for t in self._tracks), default=0)
+        self.disc_pos, self.disc_vel = np.zeros((n, k, 2)), np.zeros((n, k, 2))
+        self.disc_active = np.zeros((n, k), dtype=bool)
+        for i, t in enumerate(self._tracks):
+            self.disc_pos[i, : len(t)], self.disc_vel[i, : len(t)] = t[:, 0:2], t[:, 2:4]
+            self.disc_active[i, : len(t)] = True
+        radius = self.trackers[0].radius if self.trackers else 0.0
+        self.disc_radius = np.full(k, radius)
+
+    _STATE = ("x", "P", "misses", "hits")
+
+    def get_state(self) -> dict[str, np.ndarray]:
+        """Every tracker's tracks, concatenated with their environment (``owner``), and the
+        stamps of their last scans (NaN: none yet); restore with :meth:`set_state`."""
+        t = self.trackers
+        state = {k: np.concatenate([getattr(tr, k) for tr in t]) for k in self._STATE}
+        state["owner"] = np.repeat(np.arange(len(t)), [len(tr.x) for tr in t])
+        state["stamp"] = np.array(
+            [math.nan if tr.last_stamp is None else tr.last_stamp for tr in t]
+        )
+        return state
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Continue exactly where :meth:`get_state` was taken (the same number of trackers)."""
+        owner, stamp = np.asarray(state["owner"]), np.asarray(state["stamp"], dtype=np.float64)
+        if stamp.shape != (len(self.trackers),):
+            raise ValueError(f"state tracker.stamp: shape {stamp.shape}, expected "
+                             f"({len(self.trackers)},)")  # fmt: skip
+        for i, tr in enumerate(self.trackers):
+            mine = owner == i
+            for k in self._STATE:
+                setattr(tr, k, np.array(state[k])[mine].astype(getattr(tr, k).dtype))
+            tr.last_stamp = None if math.isnan(stamp[i]) else float(stamp[i])
+            self._tracks[i] = tr.tracks()
+        self._report()
