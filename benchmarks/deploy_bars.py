@@ -40,7 +40,8 @@ def _models(args, kinds: tuple[str, ...]) -> list[Path]:
 
 
 def equal(args) -> list[dict]:
-    """Navigator fed raw scans/odometry/goals (true disc states for track models) vs eval."""
+    """Navigator fed raw scans/odometry/goals vs eval; track models get what they were trained
+    on: the true disc states, or (``obstacle_source: tracker``) the navigator's lidar tracker."""
     rows = []
     for model in _models(args, ("static", "dynamic")):
         t0 = time.perf_counter()

@@ -10,7 +10,9 @@ import torch
 from deconav.agents.config import train_config
 from deconav.agents.ppo import train
 from deconav.cli import main as cli_main
+from deconav.deploy.simfeed import drive_episodes
 from deconav.envs.core import NavCore
+from deconav.evaluation.evaluate import evaluate
 
 # An empty 6 m room; one wide disc (0.3 m) patrols a straight 5 m leg 0.7 m in front of the
 # robot's start region: nothing occludes it, its velocity is constant but at the leg's ends, and
@@ -139,3 +141,13 @@ def test_bad_obstacle_source_is_one_line(tmp_path, capsys, sets, problem):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and problem in err[0]
     assert not (tmp_path / "run").exists()
+
+
+def test_navigator_on_sim_scans_takes_eval_actions_for_a_tracker_trained_model():
+    # The navigator's own lidar tracker on the simulator's scans, against the model on the
+    # env's observation (its TrackerBatch): the same tracks, so the same action at every step.
+    model = "models/env1-dynamic/ppo-sca-lookahead-tracker"
+    driven = drive_episodes(model, range(6))
+    assert driven.commands > 200 and driven.mismatches == 0
+    ev = evaluate("env1-dynamic", model, episodes=6, seed=0)
+    np.testing.assert_array_equal(driven.outcome, ev.episodes.outcome)

@@ -113,7 +113,7 @@ def drive_episodes(
     model: str,
     seeds: Sequence[int],
     scenario: str | None = None,
-    obstacles: str = "truth",
+    obstacles: str | None = None,
     scan: Callable[[NavCore, int, float | None], LaserScan] = sim_scan,
     compare: bool = True,
     backend: str = "auto",
@@ -129,17 +129,20 @@ def drive_episodes(
         seeds: episode seeds (``deconav eval --seed S`` runs seeds ``S, S+1, ...``).
         scenario: the scenario (default: the model's).
         obstacles: for models that read moving obstacles: ``truth`` (the simulator's disc
-            states) or ``tracker`` (the navigator's lidar tracker).
+            states) or ``tracker`` (the navigator's lidar tracker); None: what the model was
+            trained on (its ``obstacle_source``), so that eval's actions are the reference.
         scan: builds a scan of environment ``i`` (default: the simulator's own beams).
         compare: count the navigator's actions against eval's.
         backend: the navigator's backend (``auto``, ``torch``, ``onnx``).
     """
-    if obstacles not in ("truth", "tracker"):
-        raise ValueError(f"obstacles {obstacles!r}: use 'truth' or 'tracker'")
     seeds = np.asarray(list(seeds), dtype=np.int64)
     n = len(seeds)
     navs = [Navigator(model, scenario, backend=backend) for _ in range(n)]
     nav0 = navs[0]
+    if obstacles is None:
+        obstacles = nav0.core.config.obstacle_source
+    if obstacles not in ("truth", "tracker"):
+        raise ValueError(f"obstacles {obstacles!r}: use 'truth' or 'tracker'")
     core = NavCore(
         scenario or nav0.policy.scenario, n, seed=[int(s) for s in seeds],
         **nav0.policy.env_options(),
