@@ -52,7 +52,8 @@ class DecoNavEnv(gym.Env):
             None takes the scenario's.
         **options: :class:`~deconav.envs.options.EnvOptions` fields: ``action_type``,
             ``linear_levels``, ``angular_levels``, ``frame_stack``, ``beams``, ``path_hint``,
-            ``map_pose``, ``obstacle_tracks``, ``action_lookahead``, ``lookahead_switch``,
+            ``map_pose``, ``obstacle_tracks``, ``action_lookahead``, ``obstacle_source``
+            (the moving discs' true states or a lidar tracker's), ``lookahead_switch``,
             ``lookahead_turnback``, ``lookahead_reflect``, ``lidar_scale``.
     """
 

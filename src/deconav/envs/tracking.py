@@ -97,6 +97,7 @@ class LidarTracker:
         max_misses: updates a track survives unseen.
         meas_std: standard deviation of a cluster centre (m).
         accel_std: standard deviation of the obstacles' acceleration (m/s^2).
+        velocity_std: standard deviation of a new track's velocity (m/s), which starts at 0.
         confirm: times a track must be seen before it is reported.
     """
 
@@ -112,6 +113,7 @@ class LidarTracker:
         max_misses: int = 3,
         meas_std: float = 0.04,
         accel_std: float = 1.0,
+        velocity_std: float = 0.3,
         confirm: int = 2,
     ):
         sim = BatchSim(world, 1, seed=0)
@@ -131,6 +133,7 @@ class LidarTracker:
         self.max_misses = max_misses
         self.meas_var = meas_std**2
         self.accel_var = accel_std**2
+        self.velocity_var = velocity_std**2
         self.reset()
 
     def reset(self) -> None:
@@ -185,7 +188,7 @@ class LidarTracker:
             rows, cols = rows[ok].astype(np.int64), cols[ok].astype(np.int64)
         self.x, self.P, self.misses, self.hits = kalman_update(
             self.x, self.P, self.misses, self.hits, z, rows, cols, self.meas_var, pose,
-            self.radius, self.range_max, self.max_misses,
+            self.radius, self.range_max, self.max_misses, self.velocity_var,
         )  # fmt: skip
         return self.tracks()
 
@@ -256,9 +259,9 @@ def kalman_predict(x, P, dt, accel_var):
 
 @njit(cache=True)
 def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, range_max,
-                  max_misses):  # fmt: skip
+                  max_misses, velocity_var):  # fmt: skip
     """Tracks ``rows`` corrected by the position measurements ``z[cols]``, one new track per
-    unassigned measurement (velocity 0 with 0.3 m/s deviation), and the tracks unseen for more
+    unassigned measurement (velocity 0 of variance ``velocity_var``), and the tracks unseen for more
     than ``max_misses`` updates or predicted beyond the lidar's range dropped. Returns the new
     ``(x, P, misses, hits)``: the surviving tracks in order, then the new ones."""
     m, nz = x.shape[0], z.shape[0]
@@ -293,7 +296,7 @@ def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, ran
             nx[n, 0], nx[n, 1], nx[n, 2], nx[n, 3] = z[t - m, 0], z[t - m, 1], 0.0, 0.0
             nP[n] = 0.0
             nP[n, 0, 0] = nP[n, 1, 1] = meas_var
-            nP[n, 2, 2] = nP[n, 3, 3] = 0.3**2
+            nP[n, 2, 2] = nP[n, 3, 3] = velocity_var
         else:
             continue
         far = math.hypot(nx[n, 0] - pose[0], nx[n, 1] - pose[1]) - radius > range_max
