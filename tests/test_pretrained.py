@@ -42,18 +42,27 @@ def test_pretrained_ppo_s_does_what_its_record_says():
     assert recorded >= 0.9
 
 
+@pytest.mark.parametrize("variant", ["ppo-sca-lookahead", "ppo-sca-lookahead-tracker"])
 @pytest.mark.parametrize("scenario", ["env1-dynamic", "env2-dynamic"])
-def test_lookahead_models_are_traceable_and_see_what_their_config_says(scenario):
-    d = MODELS / scenario / "ppo-sca-lookahead"
+def test_lookahead_models_are_traceable_and_see_what_their_config_says(scenario, variant):
+    d = MODELS / scenario / variant
+    for name in ("model.pt", "config.yaml", "metrics.csv", "eval.json", "info.json"):
+        assert (d / name).is_file(), d / name
     info = json.loads((d / "info.json").read_text())
     assert info["scenario"] == scenario and info["seed"] == 0 and len(info["commit"]) == 40
     horizon = {"env1-dynamic": 10, "env2-dynamic": 20}[scenario]
     assert f"--set action_lookahead={horizon}" in info["train_command"]
-    assert json.loads((d / "eval.json").read_text())["episodes"] == 1000
+    summary = json.loads((d / "eval.json").read_text())
+    assert summary["episodes"] == 1000 and summary["scenario"] == scenario
+    assert summary["controller"] == f"models/{scenario}/{variant}"
     options = load_policy(d).env_options()
     assert options["action_lookahead"] == horizon
     for name in ("lookahead_turnback", "lookahead_reflect"):
         assert options.get(name, False) == (name in info["train_command"])
+    # The tracker-trained models read the lidar tracker's tracks, the others the true discs.
+    source = "tracker" if variant.endswith("-tracker") else "truth"
+    assert options["obstacle_source"] == source
+    assert ("--set obstacle_source=tracker" in info["train_command"]) == (source == "tracker")
 
 
 def test_the_lookahead_policy_does_what_its_record_says_on_env1_dynamic():
@@ -75,4 +84,16 @@ def test_the_env2_lookahead_policy_does_what_its_record_says():
     recorded = json.loads((d / "eval.json").read_text())["success_rate"]
     assert recorded >= 0.9
     ev = evaluate("env2-dynamic", str(d), episodes=200, seed=0)
+    assert ev.summary()["success_rate"] >= recorded - 0.08
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["env1-dynamic", "env2-dynamic"])
+def test_the_tracker_trained_lookahead_policies_do_what_their_record_says(scenario):
+    """The policies trained on the lidar tracker's output (``obstacle_source: tracker``), on
+    the first 200 episodes of their recorded 1000-episode suite: catches any change to the
+    tracker or to the observation they were trained on."""
+    d = MODELS / scenario / "ppo-sca-lookahead-tracker"
+    recorded = json.loads((d / "eval.json").read_text())["success_rate"]
+    ev = evaluate(scenario, str(d), episodes=200, seed=0)
     assert ev.summary()["success_rate"] >= recorded - 0.08
