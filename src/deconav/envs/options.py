@@ -58,6 +58,14 @@ class EnvOptions:
     a dynamic window's check). A map-based cue like ``path_hint``, not the paper's observation;
     discrete actions only; 0 = off. The static map it checks is the known plan: on a site
     scenario the structure without the clutter (which the robot sees only by its lidar)."""
+    obstacle_source: str = "truth"
+    """Where ``obstacle_tracks`` and ``action_lookahead`` read the moving obstacles: ``truth``,
+    the simulator's disc states (every active disc within range, occlusion ignored); or
+    ``tracker``, what a lidar tracker estimates from each environment's own scan
+    (:class:`~deconav.envs.tracking.TrackerBatch`: returns the static map does not explain,
+    clustered, constant-velocity Kalman tracks, radius the scenario's largest disc's), the
+    navigator's tracker on a robot (:mod:`deconav.deploy.navigator`): train on what the robot
+    will see."""
     lookahead_switch: bool = False
     """With ``action_lookahead``: after each action's first step, the best of all actions may be
     held for the rest of the horizon (is there a way out after this action?), instead of the
@@ -111,6 +119,10 @@ def check_options(options: EnvOptions, source: str | Path | None = None, prefix:
          "needs action_lookahead > 0"),
         (o.action_lookahead or not o.lookahead_reflect, "lookahead_reflect",
          "needs action_lookahead > 0"),
+        (o.obstacle_source in ("truth", "tracker"), "obstacle_source",
+         "use 'truth' or 'tracker'"),
+        (o.obstacle_source == "truth" or o.obstacle_tracks or o.action_lookahead,
+         "obstacle_source", "'tracker' needs obstacle_tracks or action_lookahead > 0"),
         (o.lidar_scale in ("linear", "log"), "lidar_scale", "use 'linear' or 'log'"),
         (o.goal_scale is None or (isinstance(o.goal_scale, (int, float)) and not isinstance(
             o.goal_scale, bool) and 0 < o.goal_scale < float("inf")), "goal_scale",
