@@ -54,7 +54,9 @@ class DecoNavEnv(gym.Env):
             ``linear_levels``, ``angular_levels``, ``frame_stack``, ``beams``, ``path_hint``,
             ``map_pose``, ``obstacle_tracks``, ``action_lookahead``, ``obstacle_source``
             (the moving discs' true states or a lidar tracker's), ``lookahead_switch``,
-            ``lookahead_turnback``, ``lookahead_reflect``, ``lidar_scale``.
+            ``lookahead_turnback``, ``lookahead_reflect``, ``goal_scale`` (one goal-distance
+            scale for every map), ``layout_episodes`` (training on a site scenario: episodes
+            per floor), ``lidar_scale``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
