@@ -84,6 +84,9 @@ class NavCore:
 
     #: Values per obstacle track: seen, x, y, vx, vy.
     TRACK_VALUES = TRACK_VALUES
+    #: ``lookahead_scan``: a return this far (m) beyond a tracked disc's radius is still that
+    #: disc's (a tracker's centre is off by a few centimetres).
+    SCAN_TOLERANCE = 0.1
 
     def __init__(
         self,
@@ -373,7 +376,9 @@ class NavCore:
             clear=s.slots.clear if self.plan_clear is None else self.plan_clear,
             origin=s.slots.origin, res=s.res,
             inv_res=1.0 / s.res, collision_radius=robot.collision_radius, disc_pos=o.disc_pos,
-            disc_vel=o.disc_vel, disc_radius=o.disc_radius, seen=seen, out=out,
+            disc_vel=o.disc_vel, disc_radius=o.disc_radius, seen=seen, scan=cfg.lookahead_scan,
+            ranges=s.ranges, beam_cos=s.beam_cos, beam_sin=s.beam_sin,
+            range_max=self.world.lidar.range_max, scan_tolerance=self.SCAN_TOLERANCE, out=out,
         )  # fmt: skip
         action_survival(*kernel_args(ACTION_SURVIVAL_ARGS, values))
         return out

@@ -9,6 +9,8 @@
             or of a disc (H if never), the best over the continuations
     observation += [survived_a / H for every a]
     with turnback: observation += the same, if every tracked disc may turn back at any moment
+    with scan: the current scan's returns that neither the static map nor a tracked disc
+        explains are static obstacles too (what the robot sees of the clutter)
 
 Holding each velocity is what a dynamic-window planner (Fox, Burgard and Thrun, "The dynamic
 window approach to collision avoidance", 1997) checks before it scores it, here against the discs'
@@ -34,6 +36,15 @@ turns away. ``reflect`` moves each predicted disc with the simulator's own bounc
 reflected off the static map's clearance gradient), computed once per environment and step, as
 the discs' future does not depend on the robot's action. The scenarios' carts move exactly so,
 so for them the prediction is the truth; workers on routes still turn at waypoints it cannot know.
+
+On a site the static map is the known plan, so the clutter (pallets, stacks, scaffolds) reaches
+the lookahead only if ``scan`` adds the returns of the current scan as points: a return within
+``1.5 res`` of the plan's walls is the plan's, one within ``disc_radius + scan_tolerance`` of a
+tracked disc's centre is that disc's, and every other return within reach of the horizon is a
+point the robot must keep ``collision_radius`` from. The beams of a scan are at most
+``range * 2 pi / beams`` apart, so an obstacle the lidar sees at all leaves no gap the robot's
+collision disc fits through within that reach (72 beams: 8 cm at 1 m). What no beam sees (behind
+another obstacle) is not there for the lookahead, as for a robot.
 """
 
 from __future__ import annotations
@@ -49,7 +60,7 @@ from deconav.sim.kernels import bounce, clearance_at, unicycle_step
 
 @njit(cache=True)
 def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, start, vel, reach2,
-           dt, back):  # fmt: skip
+           dt, back, points, n_points):  # fmt: skip
     """Whether the robot at (x, y) is clear after t steps: ``(on the prediction, if discs may
     turn back)``. A tracked disc j is predicted at ``future[j, t]`` (p + u t dt, or bounced off
     walls with ``reflect``); one that may turn back at any moment is anywhere on the segment from
@@ -58,6 +69,12 @@ def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, st
     computed only when ``back`` asks for it (False otherwise)."""
     if clearance_at(clear, ox, oy, inv_res, x, y) < collision_radius:
         return False, False
+    r2 = collision_radius * collision_radius
+    for q in range(n_points):
+        dx = x - points[q, 0]
+        dy = y - points[q, 1]
+        if dx * dx + dy * dy < r2:
+            return False, False
     ok = True
     for j in range(n_seen):
         dx = x - future[j, t, 0]
@@ -88,14 +105,16 @@ def _clear(x, y, t, clear, ox, oy, inv_res, collision_radius, n_seen, future, st
 def action_survival(
     rows, pose, vel, actions, horizon, switch, turnback, reflect, dt, v_max, w_max, dv_max,
     dw_max, env_slot, clear, origin, res, inv_res, collision_radius, disc_pos, disc_vel,
-    disc_radius, seen, out,
+    disc_radius, seen, scan, ranges, beam_cos, beam_sin, range_max, scan_tolerance, out,
 ):  # fmt: skip
     """Write ``survived / horizon`` of every action (columns) for environments ``rows`` into
     row k of ``out``; ``seen[k, m]`` says whether disc m is tracked for row k. With ``turnback``
     the columns ``A..2A-1`` are the same if every tracked disc may turn back at any moment; with
     ``reflect`` the predicted discs bounce off the static map as the simulator's carts do.
     Environment i's map is slot ``env_slot[i]`` of ``clear`` and ``origin``, its disc radii
-    ``disc_radius[i]`` (:class:`~deconav.sim.BatchSim`'s layout)."""
+    ``disc_radius[i]`` (:class:`~deconav.sim.BatchSim`'s layout). With ``scan`` the returns of
+    ``ranges[i]`` (beam directions ``beam_cos``, ``beam_sin`` from the heading) that neither the
+    map nor a tracked disc explains are obstacles too (the module docstring)."""
     n_act = actions.shape[0]
     n_disc = disc_pos.shape[1]
     # The tracked discs of one environment, compacted: their predicted paths (the same for every
@@ -104,6 +123,9 @@ def action_survival(
     start = np.empty((n_disc, 2))
     u_disc = np.empty((n_disc, 2))
     reach2 = np.empty(n_disc)
+    points = np.empty((ranges.shape[1] if scan else 0, 2))
+    # A point farther than this from the robot cannot meet it within the horizon.
+    reach = horizon * dt * v_max + collision_radius + 1e-9
     p = np.empty((1, 1, 2))  # bounce's layout: (environment, disc, xy)
     u = np.empty((1, 1, 2))
     # Where acceleration limits never bind, the path of a held command from any pose is that pose
@@ -140,6 +162,11 @@ def action_survival(
                 else:
                     future[j, t, 0] = start[j, 0] + u_disc[j, 0] * (dt * t)
                     future[j, t, 1] = start[j, 1] + u_disc[j, 1] * (dt * t)
+        n_points = 0
+        if scan:
+            n_points = _scan_points(i, pose, ranges, beam_cos, beam_sin, range_max, reach,
+                                    clear_s, ox, oy, res, inv_res, n_seen, start, disc_radius,
+                                    seen[k], scan_tolerance, points)  # fmt: skip
         for a in range(n_act):
             x1, y1, th1, v1, w1 = unicycle_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
@@ -149,7 +176,8 @@ def action_survival(
             best_back = 0
             if horizon >= 1:
                 ok, ok_back = _clear(x1, y1, 1, clear_s, ox, oy, inv_res, collision_radius, n_seen,
-                                     future, start, u_disc, reach2, dt, turnback)  # fmt: skip
+                                     future, start, u_disc, reach2, dt, turnback, points,
+                                     n_points)  # fmt: skip
                 if ok:
                     best = 1
                     if ok_back:
@@ -178,7 +206,8 @@ def action_survival(
                         # tested only while it has held at every step so far.
                         ok, ok_back = _clear(x, y, t, clear_s, ox, oy, inv_res, collision_radius,
                                              n_seen, future, start, u_disc, reach2, dt,
-                                             turnback and survived_back == t - 1)  # fmt: skip
+                                             turnback and survived_back == t - 1, points,
+                                             n_points)  # fmt: skip
                         if not ok:
                             break
                         survived = t
@@ -195,10 +224,48 @@ def action_survival(
                 out[k, n_act + a] = best_back / horizon
 
 
+@njit(cache=True)
+def _scan_points(i, pose, ranges, beam_cos, beam_sin, range_max, reach, clear, ox, oy, res,
+                 inv_res, n_seen, start, disc_radius, seen, tolerance, points):  # fmt: skip
+    """Write into ``points`` the returns of environment ``i``'s scan within ``reach`` of the
+    robot that neither the map (within 1.5 cells) nor a tracked disc explains; return their
+    count. ``start`` holds the ``n_seen`` tracked discs' centres in the order of ``seen``."""
+    x, y = pose[i, 0], pose[i, 1]
+    c, s = math.cos(pose[i, 2]), math.sin(pose[i, 2])
+    radii = np.empty(n_seen)
+    j = 0
+    for m in range(seen.shape[0]):
+        if seen[m]:
+            radii[j] = disc_radius[i, m] + tolerance
+            j += 1
+    n = 0
+    for b in range(ranges.shape[1]):
+        r = ranges[i, b]
+        if not r < range_max or r > reach:  # no return (NaN too), or out of reach
+            continue
+        px = x + r * (c * beam_cos[b] - s * beam_sin[b])
+        py = y + r * (s * beam_cos[b] + c * beam_sin[b])
+        if clearance_at(clear, ox, oy, inv_res, px, py) < 1.5 * res:
+            continue  # the plan's wall
+        explained = False
+        for j in range(n_seen):
+            dx = px - start[j, 0]
+            dy = py - start[j, 1]
+            if dx * dx + dy * dy < radii[j] * radii[j]:
+                explained = True
+                break
+        if not explained:
+            points[n, 0] = px
+            points[n, 1] = py
+            n += 1
+    return n
+
+
 #: The parameters of :func:`action_survival`, in order (see ``observe.OBSERVE_ARGS``).
 ACTION_SURVIVAL_ARGS = (
     "rows", "pose", "vel", "actions", "horizon", "switch", "turnback", "reflect", "dt", "v_max",
     "w_max", "dv_max", "dw_max", "env_slot", "clear", "origin", "res", "inv_res",
     "collision_radius",
-    "disc_pos", "disc_vel", "disc_radius", "seen", "out",
+    "disc_pos", "disc_vel", "disc_radius", "seen", "scan", "ranges", "beam_cos", "beam_sin",
+    "range_max", "scan_tolerance", "out",
 )  # fmt: skip

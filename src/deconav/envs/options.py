@@ -77,6 +77,10 @@ class EnvOptions:
     lookahead_reflect: bool = False
     """With ``action_lookahead``: predict each tracked disc bouncing off the static map (the
     simulator's own reflection) instead of passing through walls at constant velocity."""
+    lookahead_scan: bool = False
+    """With ``action_lookahead``: the current scan's returns that neither the static map nor a
+    tracked disc explains are obstacles too, so on a site the lookahead sees the clutter the
+    known plan lacks, as a robot's lidar does (:mod:`deconav.envs.lookahead`)."""
     goal_scale: float | None = None
     """Goal distances enter the observation as ``min(d / goal_scale, 1)`` (m). None: the map's
     diagonal, as in the paper, so the same distance reads differently on another map; on a site
@@ -118,6 +122,8 @@ def check_options(options: EnvOptions, source: str | Path | None = None, prefix:
         (o.action_lookahead or not o.lookahead_turnback, "lookahead_turnback",
          "needs action_lookahead > 0"),
         (o.action_lookahead or not o.lookahead_reflect, "lookahead_reflect",
+         "needs action_lookahead > 0"),
+        (o.action_lookahead or not o.lookahead_scan, "lookahead_scan",
          "needs action_lookahead > 0"),
         (o.obstacle_source in ("truth", "tracker"), "obstacle_source",
          "use 'truth' or 'tracker'"),
