@@ -3,7 +3,7 @@
 # scan's returns (lookahead_scan), at a quarter of the learning rate. Why: docs/sites.md.
 # deconav train site-busy --config src/deconav/agents/configs/generalist-phase2.yaml --seed 1
 algo: ppo-sca
-total_steps: 2000000
+total_steps: 6000000
 seed: 1
 num_envs: 32
 reward_options:
