@@ -63,6 +63,7 @@ def test_every_trainer_has_every_environment_option():
         ({"env.no_such_option": 1}, "env.no_such_option"),
         ({"env": [1, 2]}, "env"),
         ({"lookahead_reflect": True}, "env.lookahead_reflect"),
+        ({"lookahead_scan": True}, "env.lookahead_scan"),
     ],
 )
 def test_bad_options_name_the_field(values, field):

@@ -157,3 +157,73 @@ def test_obstacle_discs_take_one_radius_per_point():
         expect |= (X - x) ** 2 + (Y - y) ** 2 < r**2
     np.testing.assert_array_equal(marked, expect)
     assert marked.sum() == expect.sum() > 0
+
+
+def _held_until_collision(core, action: int, horizon: int) -> int | None:
+    """Steps the simulator holds ``action`` from its current state before a collision (horizon
+    if none; None if it reaches the goal first); the state is put back."""
+    state, survived = core.get_state(), horizon
+    for t in range(1, horizon + 1):
+        core.step(np.array([action]))
+        if core.sim.collided[0]:
+            survived = t - 1
+            break
+        if core.sim.reached[0]:
+            survived = None
+            break
+    core.set_state(state)
+    return survived
+
+
+def test_scan_lookahead_sees_the_box_the_plan_lacks_when_the_simulator_hits_it(corridor):
+    """Near the box, actions held from random poses collide in the simulator when the lookahead
+    with ``lookahead_scan`` said (within a step: the box is sampled by the beams, the simulator
+    reads a clearance grid), never later than it said; only where an arc meets a face of the box
+    the scan does not see (round a corner) may it say too long. On the plan alone the lookahead
+    misses the box."""
+    from deconav.envs.core import NavCore
+
+    opts = dict(action_lookahead=20, beams=72)
+    core = NavCore(corridor, 1, seed=0, lookahead_scan=True, **opts)
+    plain = NavCore(corridor, 1, seed=0, **opts)
+    core.reset()
+    rng, rows, s = np.random.default_rng(4), np.array([0]), core.sim
+    compared, saw_box, exact = 0, 0, 0
+    while saw_box < 60:
+        # A free pose 0.25-1.0 m from the box, at a random heading, at rest.
+        x, y = rng.uniform(-1.3, 1.3), rng.uniform(-0.85, 0.85)
+        gap = _box_gap(np.array([[x, y]]))[0]
+        if not 0.25 <= gap <= 1.0:
+            continue
+        s.pose[0], s.vel[0] = (x, y, rng.uniform(-np.pi, np.pi)), 0.0
+        s.ranges[0] = s.scan(s.pose[0, :1], s.pose[0, 1:2], s.pose[0, 2:])[0]
+        plain.sim.pose[0], plain.sim.vel[0] = s.pose[0], s.vel[0]
+        predicted = core.action_survival(rows)[0] * 20
+        on_plan = plain.action_survival(rows)[0] * 20
+        assert np.all(predicted <= on_plan)  # more obstacles, never longer
+        for a in rng.choice(15, 6, replace=False):
+            held = _held_until_collision(core, a, 20)
+            if held is None:
+                continue
+            assert predicted[a] >= held - 1, (x, y, a, predicted[a], held)  # no false alarm
+            if on_plan[a] > held + 1:  # a collision with the box, which the plan alone misses
+                saw_box += 1
+                exact += abs(predicted[a] - held) <= 1
+            compared += 1
+    assert exact >= 0.9 * saw_box, (exact, saw_box, compared)
+
+
+def test_scan_lookahead_changes_nothing_where_the_map_and_discs_explain_every_return():
+    """On env1-dynamic the map is the plan and every disc in range is tracked (the truth): no
+    return is left over, so the lookahead with the scan equals the one without, exactly."""
+    from deconav.envs.core import NavCore
+
+    opts = dict(obstacle_tracks=3, action_lookahead=20, lookahead_switch=True, beams=72)
+    cores = [NavCore("env1-dynamic", 4, seed=1, lookahead_scan=scan, **opts) for scan in (0, 1)]
+    rng = np.random.default_rng(0)
+    for core in cores:
+        core.reset()
+    for _ in range(100):
+        actions = rng.integers(0, 15, 4)
+        obs = [core.step(actions) and core.obs.copy() for core in cores]
+        np.testing.assert_array_equal(obs[0], obs[1])

@@ -27,7 +27,8 @@ class DecoNavEnv(gym.Env):
     action could be held without a collision (``action_lookahead``: 1 per action; with
     ``lookahead_turnback`` a second per action, if the discs may turn back; with
     ``lookahead_switch`` the best action may follow the first step; with ``lookahead_reflect``
-    the predicted discs bounce off walls); see :class:`~deconav.envs.options.EnvOptions`.
+    the predicted discs bounce off walls; with ``lookahead_scan`` the scan's returns the plan
+    and the tracks do not explain are obstacles too); see :class:`~deconav.envs.options.EnvOptions`.
 
     **Action**: ``Discrete(15)`` by default, index = i_v * 5 + i_w over v in {0, 0.11, 0.22} m/s
     and w in {-1.5, -0.75, 0, 0.75, 1.5} rad/s; or with ``action_type="continuous"`` a
@@ -54,7 +55,8 @@ class DecoNavEnv(gym.Env):
             ``linear_levels``, ``angular_levels``, ``frame_stack``, ``beams``, ``path_hint``,
             ``map_pose``, ``obstacle_tracks``, ``action_lookahead``, ``obstacle_source``
             (the moving discs' true states or a lidar tracker's), ``lookahead_switch``,
-            ``lookahead_turnback``, ``lookahead_reflect``, ``goal_scale`` (one goal-distance
+            ``lookahead_turnback``, ``lookahead_reflect``, ``lookahead_scan`` (the lookahead
+            keeps clear of the scan's unexplained returns), ``goal_scale`` (one goal-distance
             scale for every map), ``layout_episodes`` (training on a site scenario: episodes
             per floor), ``lidar_scale``.
     """
