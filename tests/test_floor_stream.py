@@ -144,3 +144,23 @@ def test_training_draws_its_floor_sequence_from_the_stream():
         _same_floor(core.site_layouts.floors[0], site_floor(sc, ring[2]))
     finally:
         core.site_layouts.close()
+
+
+def test_seeding_a_core_with_its_own_seed_keeps_its_floors_and_another_seed_replaces_them():
+    """The trainer builds its core with the run seed, then seeds the floors with it: the floors
+    already built are kept (not generated twice); another seed, or floors in use, start over."""
+    sc = load_scenario("site-static")
+    core = NavCore(sc, 2, seed=3, layout_episodes=1)
+    try:
+        built = list(core.site_layouts.floors)
+        core.seed_layouts(3)
+        assert all(a is b for a, b in zip(core.site_layouts.floors, built, strict=True))
+        core.seed_layouts(4)
+        ring = TrainingSeeds(base_seed(4))
+        assert [f.seed for f in core.site_layouts.floors] == [ring[0], ring[1]]
+        core.reset()
+        core.reset(np.array([True, False]))  # a floor driven: seeding again restarts
+        core.seed_layouts(4)
+        assert [f.seed for f in core.site_layouts.floors] == [ring[0], ring[1]]
+    finally:
+        core.site_layouts.close()

@@ -126,7 +126,7 @@ def train(
     )  # fmt: skip
     cfg = run.cfg
     with run:
-        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
+        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, seed=cfg.seed, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
         envs.core.seed_layouts(cfg.seed)  # a site scenario: the run's floors
         model = sb3_model(SB3VecEnv(envs, reward_scale=cfg.reward_scale), cfg)

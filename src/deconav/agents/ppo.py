@@ -77,7 +77,7 @@ def train(
     )  # fmt: skip
     cfg, final_eval = run.cfg, None
     with run, CriticThread(cfg.update_threads) as critic:
-        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, **cfg.env.kwargs())
+        envs = DecoNavVectorEnv(run.scenario, cfg.num_envs, seed=cfg.seed, **cfg.env.kwargs())
         envs.core.sim.seed(training_seeds(cfg.seed, cfg.num_envs))
         envs.core.seed_layouts(cfg.seed)  # a site scenario: the run's floors
         learner = Learner(envs, cfg)

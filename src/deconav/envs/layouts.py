@@ -318,8 +318,17 @@ class SiteLayouts:
     def restart(self, seed: int | None) -> list[tuple[int, SiteFloor]]:
         """Training: start the floor sequence of run seed ``seed`` again (floors ``0 .. N - 1``
         now); returns every environment with its new floor."""
+        base = base_seed(seed)
+        fresh = self.counter == self.num_envs and not self.episodes.any()
+        if (
+            seed is not None
+            and fresh
+            and self.stream is not None
+            and self.stream.seeds.base == base
+        ):
+            return list(enumerate(self.floors))  # built with this seed and not used yet
         self.close()
-        seeds = TrainingSeeds(base_seed(seed))
+        seeds = TrainingSeeds(base)
         self.stream = FloorStream(self.scenario, seeds, self.beams, self.workers)
         self.floors = [self.stream.get(c) for c in range(self.num_envs)]
         self.counter = self.num_envs
