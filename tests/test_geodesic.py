@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from deconav.envs.core import SUCCESS, NavCore
-from deconav.sim.geodesic import GeodesicField
+from deconav.sim.geodesic import GeodesicBank, GeodesicField
 from deconav.sim.grid import OccupancyGrid, rasterize
 
 
@@ -89,6 +89,33 @@ def test_unreachable_region_is_infinite():
     d = field.compute(-0.5, 0.0)
     assert np.isfinite(field.lookup(d, np.array([-0.6]), np.array([0.5]))).all()
     assert np.isinf(field.lookup(d, np.array([0.6]), np.array([0.5]))).all()
+
+
+def test_a_bank_is_finite_where_the_robot_fits_but_the_march_does_not():
+    """A slot 0.44 m wide in a wall: the robot (collision radius 0.2 m) drives through it, but
+    no centre of the 10 cm marching grid in it is 0.2 m clear, so the far side is cut off from
+    the goal and the field reads ``inf`` or NaN there (an infinite shaping reward for a robot that
+    drove through). The bank's map is finite everywhere, no shorter than the straight line,
+    and the field's own value wherever that is finite."""
+    wall = [  # x = 0, from y = -1 to 1, with the slot y in (-0.22, 0.22)
+        {"type": "rectangle", "center": [0.0, -0.61], "size": [0.1, 0.78]},
+        {"type": "rectangle", "center": [0.0, 0.61], "size": [0.1, 0.78]},
+    ]
+    grid = rasterize((-1.0, -1.0, 1.0, 1.0), 0.01, wall)
+    r, c = grid.world_to_cell(np.array([0.0]), np.array([0.0]))
+    assert grid.clearance[r, c] >= 0.2  # the robot fits through the slot
+    field = GeodesicField(grid, clearance=0.2, resolution=0.1)
+    bank = GeodesicBank([field])
+    bank.compute(0, -0.6, 0.0)
+    x, y = np.meshgrid(np.linspace(-0.9, 0.9, 37), np.linspace(-0.15, 0.15, 7))
+    x, y = x.ravel(), y.ravel()
+    plain = field.lookup(field.compute(-0.6, 0.0), x, y)
+    assert not np.isfinite(plain[x > 0.3]).any()  # inf, or NaN (inf times a zero weight)
+    ours = bank.lookup(np.zeros(len(x), np.int64), x, y)
+    assert np.isfinite(bank.maps).all()
+    assert (ours >= np.hypot(x + 0.6, y) - 0.1).all()
+    finite = np.isfinite(plain)
+    assert finite.sum() > len(x) // 3 and np.array_equal(ours[finite], plain[finite])
 
 
 def test_geodesic_progress_potential_uses_the_path_not_the_line():

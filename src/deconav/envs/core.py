@@ -491,6 +491,8 @@ class NavCore:
             cfg.terminal_potential_zero, cfg.goal_reward, cfg.collision_penalty, cfg.step_penalty,
             reward, base, shaping, outcome, terminated, self.ep_return, self.ep_length,
         )  # fmt: skip
+        if not (np.isfinite(reward).all() and np.isfinite(frame).all()):
+            self._refuse_non_finite(reward, frame)
         self._push_frame(frame)
         return {
             "reward": reward,
@@ -502,6 +504,17 @@ class NavCore:
             "reward_clearance": shaping[:, 2],
             "outcome": outcome,
         }
+
+    def _refuse_non_finite(self, reward: np.ndarray, frame: np.ndarray) -> None:
+        """Stop before a NaN reaches a learner (its weights, and every later checkpoint)."""
+        i = int(np.flatnonzero(~(np.isfinite(reward) & np.isfinite(frame).all(axis=1)))[0])
+        x, y, th = self.sim.pose[i]
+        what = "reward" if not np.isfinite(reward[i]) else "observation"
+        raise DecoNavError(
+            f"{self.scenario.name}: environment {i}: a non-finite {what} at pose "
+            f"({x:.3f}, {y:.3f}, {th:.3f}); this is a bug in deconav, please report it with the "
+            "scenario and seed"
+        )
 
     # -- state for checkpoints -----------------------------------------------------------------
 

@@ -126,8 +126,16 @@ class GeodesicBank:
         self.maps = grown
 
     def compute(self, i: int, gx: float, gy: float) -> None:
-        """Environment ``i``'s map of the distance to the goal ``(gx, gy)``."""
+        """Environment ``i``'s map of the distance to the goal ``(gx, gy)``, finite everywhere:
+        the cells cut off from the goal (a pocket behind clutter or a thin wall, and the wall
+        cells nearest it) take the value of their nearest cell that reaches the goal plus the
+        distance to it, so a robot touching that wall reads a potential from its own side, not
+        ``inf`` (an infinite shaping reward, a NaN path hint)."""
         field = self.fields[i].compute(gx, gy)
+        cut = np.isinf(field)
+        if cut.any():
+            dist, (r, c) = distance_to_obstacles(cut)
+            field = np.where(cut, field[r, c] + (dist * self.res).astype(np.float32), field)
         self.maps[i, : field.shape[0], : field.shape[1]] = field
 
     def lookup(self, which: np.ndarray, x, y) -> np.ndarray:
