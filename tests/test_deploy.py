@@ -137,3 +137,17 @@ def test_goal_inside_an_obstacle_is_refused_for_a_path_hint_model():
     start = nav.core.sim.start_cands[0]
     with pytest.raises(DecoNavError, match=r"goal \[0.0, 0.0\]: not in the free space"):
         nav.command(free, Odometry(float(start[0]), float(start[1]), 0.0), (0.0, 0.0))
+
+
+def test_a_ddpg_action_does_not_depend_on_the_batch_it_is_computed_in():
+    """A navigator asks for one row, eval for hundreds: DDPG's actions (continuous, so a last
+    float32 bit would show) are the same either way, on observations of every kind."""
+    from deconav.agents.policy import load_policy
+
+    policy = load_policy("models/env2-static/ddpg")
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(0.0, 1.0, (300, policy.obs_dim)).astype(np.float32)
+    batch = policy.act_batch(obs)
+    rows = np.concatenate([policy.act_batch(obs[i : i + 1]) for i in range(len(obs))])
+    assert batch.dtype == np.float32 and np.array_equal(batch, rows)
+    assert len(np.unique(batch[:, 1])) > 100  # not a constant action

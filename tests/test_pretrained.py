@@ -88,19 +88,27 @@ def test_the_env2_lookahead_policy_does_what_its_record_says():
 
 
 def test_the_generalist_is_traceable_and_drives_held_out_floors_as_recorded():
-    """The generalist (issue 23): trained on generated floors only, its record on held-out
-    floors (seeds from 1e9) re-measured on the first 40 episodes; its observation uses one
-    goal scale on every map and the path hint of the known plan."""
+    """The generalist (issue 23): trained on generated floors only, in two phases (site-dynamic,
+    then site-busy from phase 1's weights with the scan in the lookahead), each traceable; its
+    record on held-out floors (seeds from 1e9) re-measured on the first 40 episodes; its
+    observation uses one goal scale on every map and the path hint of the known plan."""
     from deconav.envs.sites import HELD_OUT_SEED
 
-    d = MODELS / "sites" / "generalist"
-    info = json.loads((d / "info.json").read_text())
+    first, d = MODELS / "sites" / "generalist-phase1", MODELS / "sites" / "generalist"
+    info = json.loads((first / "info.json").read_text())
     assert info["scenario"] == "site-dynamic" and info["seed"] == 0 and len(info["commit"]) == 40
     assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
+    info = json.loads((d / "info.json").read_text())
+    assert info["scenario"] == "site-busy" and info["seed"] == 1 and len(info["commit"]) == 40
+    assert info["train_command"].startswith("deconav train site-busy --algo ppo-sca ")
+    policy = load_policy(d)
+    assert policy.config.init_model == "models/sites/generalist-phase1/model.pt"
+    assert info["train_wall_time_s"] + info["phase1_train_wall_time_s"] <= 2 * 3600
     record = json.loads((d / "eval.json").read_text())
     assert record["scenario"] == "site-static" and record["seed"] >= HELD_OUT_SEED
-    options = load_policy(d).env_options()
+    options = policy.env_options()
     assert options["goal_scale"] == 10.0 and options["path_hint"] and options["action_lookahead"]
+    assert options["lookahead_scan"]
     ev = evaluate("site-static", str(d), episodes=40, seed=record["seed"])
     assert ev.summary()["success_rate"] >= record["success_rate"] - 0.15
 

@@ -1,7 +1,7 @@
-scenario: site-dynamic
+scenario: site-busy
 algo: ppo-sca
 total_steps: 6000000
-seed: 0
+seed: 1
 num_envs: 32
 env:
   action_type: discrete
@@ -21,9 +21,11 @@ env:
   map_pose: false
   obstacle_tracks: 3
   action_lookahead: 20
+  obstacle_source: truth
   lookahead_switch: true
   lookahead_turnback: true
   lookahead_reflect: true
+  lookahead_scan: true
   goal_scale: 10.0
   layout_episodes: 10
   lidar_scale: linear
@@ -35,7 +37,7 @@ env:
 n_steps: 128
 gamma: 0.995
 gae_lambda: 0.95
-lr: 0.0003
+lr: 7.5e-05
 anneal_lr: true
 update_epochs: 10
 num_minibatches: 4
@@ -63,10 +65,10 @@ aux_feature_grad: 1.0
 aux_to_policy: true
 aux_logvar_min: -10.0
 aux_logvar_max: 5.0
-init_model: ''
+init_model: models/sites/generalist-phase1/model.pt
 actor_frozen_steps: 0
 eval_every: 500000
-eval_episodes: 200
+eval_episodes: 100
 eval_seed: 1000000
 checkpoint_every: 200000
 checkpoint_seconds: 600.0

@@ -178,7 +178,11 @@ class DDPGController:
         except RuntimeError as exc:
             first = str(exc).splitlines()[0]
             raise DecoNavError(f"{self.path}: model: does not match its config ({first})") from None
-        self.actor.eval()
+        # Acting in float64 and rounding to 1e-6 of the action range makes an action independent
+        # of the batch it is computed in (float32 matrix products of 1 and 200 rows differ in the
+        # last bits, which long continuous-action episodes grow into other trajectories), so a
+        # navigator's one-row command is deconav eval's action exactly.
+        self.actor.eval().double()
         self.deterministic = deterministic
         self._rng = np.random.default_rng(seed)
 
@@ -191,7 +195,8 @@ class DDPGController:
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         """Actions in [-1, 1]^2 for a ``(n, obs_dim)`` batch."""
         with torch.no_grad():
-            a = self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+            a = self.actor(torch.as_tensor(obs, dtype=torch.float64)).numpy()
+        a = np.round(a, 6).astype(np.float32)
         if not self.deterministic:
             noise = self._rng.normal(0.0, self.config.noise_sigma, a.shape)
             a = np.clip(a + noise, -1.0, 1.0).astype(np.float32)

@@ -10,6 +10,7 @@ as float32). The observation's layout and scales are in the file's ``metadata_pr
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 from typing import Any
@@ -70,7 +71,8 @@ def _graph(controller):
     class Greedy(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.net = getattr(controller, "agent", None) or controller.actor
+            # DDPG's controller acts in float64 (batch-independent); the graph in float32.
+            self.net = getattr(controller, "agent", None) or copy.deepcopy(controller.actor).float()
             self.discrete = bool(getattr(self.net, "discrete", False))
             self.ddpg = not hasattr(controller, "agent")
 
