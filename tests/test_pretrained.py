@@ -89,8 +89,8 @@ def test_the_env2_lookahead_policy_does_what_its_record_says():
 
 def test_the_generalist_is_traceable_and_drives_held_out_floors_as_recorded():
     """The generalist (issue 23): trained on generated floors only, in two phases (site-dynamic,
-    then site-busy from phase 1's weights with the scan in the lookahead), each traceable; its
-    record on held-out floors (seeds from 1e9) re-measured on the first 40 episodes; its
+    then 1 M steps more from phase 1's weights with the scan in the lookahead), each traceable;
+    its record on held-out floors (seeds from 1e9) re-measured on the first 40 episodes; its
     observation uses one goal scale on every map and the path hint of the known plan."""
     from deconav.envs.sites import HELD_OUT_SEED
 
@@ -99,8 +99,8 @@ def test_the_generalist_is_traceable_and_drives_held_out_floors_as_recorded():
     assert info["scenario"] == "site-dynamic" and info["seed"] == 0 and len(info["commit"]) == 40
     assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
     info = json.loads((d / "info.json").read_text())
-    assert info["scenario"] == "site-busy" and info["seed"] == 1 and len(info["commit"]) == 40
-    assert info["train_command"].startswith("deconav train site-busy --algo ppo-sca ")
+    assert info["scenario"] == "site-dynamic" and info["seed"] == 1 and len(info["commit"]) == 40
+    assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
     policy = load_policy(d)
     assert policy.config.init_model == "models/sites/generalist-phase1/model.pt"
     assert info["train_wall_time_s"] + info["phase1_train_wall_time_s"] <= 2 * 3600

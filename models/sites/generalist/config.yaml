@@ -1,6 +1,6 @@
-scenario: site-busy
+scenario: site-dynamic
 algo: ppo-sca
-total_steps: 6000000
+total_steps: 1000000
 seed: 1
 num_envs: 32
 env:
@@ -37,7 +37,7 @@ env:
 n_steps: 128
 gamma: 0.995
 gae_lambda: 0.95
-lr: 7.5e-05
+lr: 3.0e-05
 anneal_lr: true
 update_epochs: 10
 num_minibatches: 4
@@ -67,7 +67,7 @@ aux_logvar_min: -10.0
 aux_logvar_max: 5.0
 init_model: models/sites/generalist-phase1/model.pt
 actor_frozen_steps: 0
-eval_every: 500000
+eval_every: 0
 eval_episodes: 100
 eval_seed: 1000000
 checkpoint_every: 200000

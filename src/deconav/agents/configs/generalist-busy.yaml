@@ -1,7 +1,8 @@
-# The generalist, phase 2 (issue 23): phase 1's policy (generalist.yaml, 4.7 M steps on
-# site-dynamic) goes on learning on site-busy floors with the lookahead that also checks the
-# scan's returns (lookahead_scan), at a quarter of the learning rate. Why: docs/sites.md.
-# deconav train site-busy --config src/deconav/agents/configs/generalist-phase2.yaml --seed 1
+# A longer phase 2 of the generalist, tried and not shipped (issue 23): phase 1's policy
+# (generalist.yaml) trained 6 M more steps on site-busy floors with lookahead_scan at a quarter of
+# the learning rate. It reached 98 % on site-static and 92 % on site-dynamic but lost env2-static
+# (98 -> 65 %, timeouts): generalist-tune.yaml is the phase 2 shipped. docs/sites.md.
+# deconav train site-busy --algo ppo-sca --config src/deconav/agents/configs/generalist-busy.yaml --seed 1
 algo: ppo-sca
 total_steps: 6000000
 seed: 1
