@@ -553,3 +553,24 @@ def test_gym_make_after_import_deconav_or_by_module_syntax(code):
     out = subprocess.run([sys.executable, "-c", head + code + tail], capture_output=True,
                          text=True, check=True).stdout  # fmt: skip
     assert out.strip() == "(30,)"
+
+
+def test_a_step_with_an_active_mask_observes_those_environments_as_a_full_step_does():
+    """``NavCore.step(actions, active=mask)`` (an evaluation's running episodes): the active
+    environments' observations and rewards are bitwise those of a full step; the others'
+    observations are left as they were."""
+    from deconav.envs.core import NavCore
+
+    opts = dict(obstacle_tracks=3, action_lookahead=10, path_hint=True)
+    full, part = (NavCore("env2-dynamic", 6, seed=2, **opts) for _ in range(2))
+    full.reset()
+    part.reset()
+    rng = np.random.default_rng(1)
+    active = np.array([True, False, True, True, False, True])
+    for _ in range(40):
+        a = rng.integers(0, 15, 6)
+        before = part.obs.copy()
+        out_full, out_part = full.step(a), part.step(a, active=active)
+        np.testing.assert_array_equal(part.obs[active], full.obs[active])
+        np.testing.assert_array_equal(out_part["reward"][active], out_full["reward"][active])
+        np.testing.assert_array_equal(part.obs[~active], before[~active])

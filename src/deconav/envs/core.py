@@ -474,15 +474,25 @@ class NavCore:
         which = np.arange(self.num_envs)[rows]
         return self.reward_fields.lookup(which, s.pose[rows, 0], s.pose[rows, 1]).astype(np.float64)
 
-    def step(self, actions: Any) -> dict[str, np.ndarray]:
-        """Advance all environments (no reset). Returns reward, terminated, truncated, terms."""
+    def step(self, actions: Any, active: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Advance all environments (no reset). Returns reward, terminated, truncated, terms.
+
+        ``active``: a mask of the environments whose observation and reward are wanted (None:
+        all). The others are stepped, but their observation stays as it was and their reward
+        is that of a standing potential: an evaluation's finished episodes, which otherwise
+        cost a full observation (the lookahead above all) until the batch's last one ends."""
         cmd = self.commands(actions)
         sim = self.sim
         sim.step(cmd)
-        self._track(self._every)
+        rows = self._every if active is None else np.flatnonzero(active)
+        self._track(rows)
         self.prev_cmd[:] = cmd
         cfg = self.config.reward
-        frame, phi_next = self._observe(self._every)
+        frame, phi_next = self._observe(rows)
+        if active is not None:  # the rows not observed keep their frame and potential
+            frame_all, phi_all = self.obs[:, -self.frame_dim :].copy(), self.phi.copy()
+            frame_all[rows], phi_all[rows] = frame, phi_next
+            frame, phi_next = frame_all, phi_all
         n = self.num_envs
         reward, base, shaping = np.empty(n), np.empty(n), np.empty((n, 3))
         outcome, terminated = np.empty(n, dtype=np.int64), np.empty(n, dtype=bool)

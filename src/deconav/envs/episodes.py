@@ -132,7 +132,7 @@ def _run_chunk(core: NavCore, act, seeds: np.ndarray) -> EpisodeBatch:
     running = np.ones(n, dtype=bool)
     while running.any():
         w_before = core.prev_cmd[:, 1].copy()
-        out = core.step(act(core.obs))
+        out = core.step(act(core.obs), active=running)  # finished episodes: not observed
         ret[running] += out["reward"][running]
         turn_change[running] += np.abs(core.prev_cmd[running, 1] - w_before[running])
         ended = running & (out["outcome"] != RUNNING)
