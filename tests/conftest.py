@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 
@@ -24,6 +25,28 @@ def _start_cli(args: list[str]) -> subprocess.Popen:
 @pytest.fixture
 def start_cli():
     return _start_cli
+
+
+def _held_until_collision(core, action: int, horizon: int) -> int | None:
+    """Steps a one-environment NavCore holds ``action`` from its current state before a
+    collision (``horizon`` if none; None if it reaches the goal first); the state is put back."""
+    state, survived = core.get_state(), horizon
+    for t in range(1, horizon + 1):
+        core.step(np.array([action]))
+        if core.sim.collided[0]:
+            survived = t - 1
+            break
+        if core.sim.reached[0]:
+            survived = None
+            break
+    core.set_state(state)
+    return survived
+
+
+@pytest.fixture
+def held_until_collision():
+    """The simulator's own answer to the action lookahead: :func:`_held_until_collision`."""
+    return _held_until_collision
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -332,7 +332,7 @@ def test_turnback_lookahead_against_hand_computed_collision_times():
         DecoNavEnv("env1-dynamic", lookahead_turnback=True)
 
 
-def test_reflecting_lookahead_by_hand_and_against_the_simulator():
+def test_reflecting_lookahead_by_hand_and_against_the_simulator(held_until_collision):
     """A cart driving into a wall comes back: by hand, and the simulator agrees step for step."""
     from deconav.envs.core import NavCore
 
@@ -370,20 +370,10 @@ def test_reflecting_lookahead_by_hand_and_against_the_simulator():
         if not np.array_equal(seen, core.sim.disc_active[0]):
             continue  # a disc out of lidar range is not predicted
         predicted = core.action_survival(rows)[0] * horizon
-        state = core.get_state()
         for a in range(15):
-            survived = horizon
-            for t in range(1, horizon + 1):
-                core.step(np.array([a]))
-                if core.sim.collided[0]:
-                    survived = t - 1
-                    break
-                if core.sim.reached[0]:
-                    survived = None
-                    break
-            core.set_state(state)
+            survived = held_until_collision(core, a, horizon)
             if survived is not None:
-                assert predicted[a] == pytest.approx(survived), (a, t)
+                assert predicted[a] == pytest.approx(survived), a
                 checked += 1
     assert checked > 300
     with pytest.raises(Exception, match="lookahead_reflect"):

@@ -159,23 +159,9 @@ def test_obstacle_discs_take_one_radius_per_point():
     assert marked.sum() == expect.sum() > 0
 
 
-def _held_until_collision(core, action: int, horizon: int) -> int | None:
-    """Steps the simulator holds ``action`` from its current state before a collision (horizon
-    if none; None if it reaches the goal first); the state is put back."""
-    state, survived = core.get_state(), horizon
-    for t in range(1, horizon + 1):
-        core.step(np.array([action]))
-        if core.sim.collided[0]:
-            survived = t - 1
-            break
-        if core.sim.reached[0]:
-            survived = None
-            break
-    core.set_state(state)
-    return survived
-
-
-def test_scan_lookahead_sees_the_box_the_plan_lacks_when_the_simulator_hits_it(corridor):
+def test_scan_lookahead_sees_the_box_the_plan_lacks_when_the_simulator_hits_it(
+    corridor, held_until_collision
+):
     """Near the box, actions held from random poses collide in the simulator when the lookahead
     with ``lookahead_scan`` said (within a step: the box is sampled by the beams, the simulator
     reads a clearance grid), never later than it said; only where an arc meets a face of the box
@@ -202,7 +188,7 @@ def test_scan_lookahead_sees_the_box_the_plan_lacks_when_the_simulator_hits_it(c
         on_plan = plain.action_survival(rows)[0] * 20
         assert np.all(predicted <= on_plan)  # more obstacles, never longer
         for a in rng.choice(15, 6, replace=False):
-            held = _held_until_collision(core, a, 20)
+            held = held_until_collision(core, a, 20)
             if held is None:
                 continue
             assert predicted[a] >= held - 1, (x, y, a, predicted[a], held)  # no false alarm

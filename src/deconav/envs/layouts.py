@@ -317,16 +317,12 @@ class SiteLayouts:
 
     def restart(self, seed: int | None) -> list[tuple[int, SiteFloor]]:
         """Training: start the floor sequence of run seed ``seed`` again (floors ``0 .. N - 1``
-        now); returns every environment with its new floor."""
+        now); returns every environment with its new floor (none if the floors are already
+        this seed's and not driven yet)."""
         base = base_seed(seed)
-        fresh = self.counter == self.num_envs and not self.episodes.any()
-        if (
-            seed is not None
-            and fresh
-            and self.stream is not None
-            and self.stream.seeds.base == base
-        ):
-            return list(enumerate(self.floors))  # built with this seed and not used yet
+        built = seed is not None and self.stream is not None and self.stream.seeds.base == base
+        if built and self.counter == self.num_envs and not self.episodes.any():
+            return []  # nothing changes
         self.close()
         seeds = TrainingSeeds(base)
         self.stream = FloorStream(self.scenario, seeds, self.beams, self.workers)

@@ -123,6 +123,7 @@ def action_survival(
     start = np.empty((n_disc, 2))
     u_disc = np.empty((n_disc, 2))
     reach2 = np.empty(n_disc)
+    explain2 = np.empty(n_disc)  # squared distance within which a return is the disc's
     points = np.empty((ranges.shape[1] if scan else 0, 2))
     # A point farther than this from the robot cannot meet it within the horizon.
     reach = horizon * dt * v_max + collision_radius + 1e-9
@@ -153,6 +154,8 @@ def action_survival(
             start[j] = disc_pos[i, m]
             u_disc[j] = disc_vel[i, m]
             reach2[j] = (collision_radius + disc_radius[i, m]) ** 2
+            e = disc_radius[i, m] + scan_tolerance
+            explain2[j] = e * e
             p[0, 0] = disc_pos[i, m]
             u[0, 0] = disc_vel[i, m]
             for t in range(1, horizon + 1):
@@ -165,8 +168,8 @@ def action_survival(
         n_points = 0
         if scan:
             n_points = _scan_points(i, pose, ranges, beam_cos, beam_sin, range_max, reach,
-                                    clear_s, ox, oy, res, inv_res, n_seen, start, disc_radius,
-                                    seen[k], scan_tolerance, points)  # fmt: skip
+                                    clear_s, ox, oy, res, inv_res, n_seen, start, explain2,
+                                    points)  # fmt: skip
         for a in range(n_act):
             x1, y1, th1, v1, w1 = unicycle_step(
                 pose[i, 0], pose[i, 1], pose[i, 2], vel[i, 0], vel[i, 1],
@@ -226,18 +229,13 @@ def action_survival(
 
 @njit(cache=True)
 def _scan_points(i, pose, ranges, beam_cos, beam_sin, range_max, reach, clear, ox, oy, res,
-                 inv_res, n_seen, start, disc_radius, seen, tolerance, points):  # fmt: skip
+                 inv_res, n_seen, start, explain2, points):  # fmt: skip
     """Write into ``points`` the returns of environment ``i``'s scan within ``reach`` of the
     robot that neither the map (within 1.5 cells) nor a tracked disc explains; return their
-    count. ``start`` holds the ``n_seen`` tracked discs' centres in the order of ``seen``."""
+    count. The ``n_seen`` tracked discs: centres ``start``, a return nearer than the square
+    root of ``explain2`` is the disc's."""
     x, y = pose[i, 0], pose[i, 1]
     c, s = math.cos(pose[i, 2]), math.sin(pose[i, 2])
-    radii = np.empty(n_seen)
-    j = 0
-    for m in range(seen.shape[0]):
-        if seen[m]:
-            radii[j] = disc_radius[i, m] + tolerance
-            j += 1
     n = 0
     for b in range(ranges.shape[1]):
         r = ranges[i, b]
@@ -251,7 +249,7 @@ def _scan_points(i, pose, ranges, beam_cos, beam_sin, range_max, reach, clear, o
         for j in range(n_seen):
             dx = px - start[j, 0]
             dy = py - start[j, 1]
-            if dx * dx + dy * dy < radii[j] * radii[j]:
+            if dx * dx + dy * dy < explain2[j]:
                 explained = True
                 break
         if not explained:
