@@ -1,7 +1,7 @@
 """A site evaluation against a fixed-map one (issue 23's bar: within 2x the time).
 
     python benchmarks/site_eval.py [--model models/env2-static/ppo-sca] [--episodes 1000]
-        [--rounds 3] [--scenario site-static] [--peer-seed 1000000016]
+        [--rounds 3] [--scenario site-static] [--peer-seed 1000000016] [--busy] [--json FILE]
 
 The peer is the same evaluation (same model, same episode seeds, same episode settings) on one
 floor of the scenario: floor ``--peer-seed`` (default: 7.5 x 9.4 m, the median area of the first
@@ -12,11 +12,13 @@ cache load outside the timing): per round the peer, the site evaluation with an 
 cache (the first run: every floor generated) and again (the floors read from the cache);
 printed per run: wall seconds, CPU seconds of the process and of its finished children (the
 floor workers), the env-steps. The host is shared, so read the ratios of the medians.
+``--busy``: every run beside one CPU-bound process (a user's laptop running something else).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -27,6 +29,7 @@ from pathlib import Path
 
 import yaml
 
+from deconav.bench.busy import busy_competitor
 from deconav.envs import load_scenario
 from deconav.envs.layouts import FLOOR_CACHE
 from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
@@ -67,12 +70,13 @@ def one_floor_scenario(name: str, seed: int, where: Path) -> Path:
     return path
 
 
-def timed(scenario: str, model: str, episodes: int, seed: int, cache: str) -> dict:
+def timed(scenario: str, model: str, episodes: int, seed: int, cache: str, busy: bool) -> dict:
     env = {**os.environ, FLOOR_CACHE: cache}
-    out = subprocess.run(
-        [sys.executable, "-c", RUN, scenario, model, str(episodes), str(seed)],
-        check=True, capture_output=True, text=True, env=env,
-    )  # fmt: skip
+    with busy_competitor() if busy else contextlib.nullcontext():
+        out = subprocess.run(
+            [sys.executable, "-c", RUN, scenario, model, str(episodes), str(seed)],
+            check=True, capture_output=True, text=True, env=env,
+        )  # fmt: skip
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -84,6 +88,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=HELD_OUT_SEED)
     ap.add_argument("--peer-seed", type=int, default=HELD_OUT_SEED + 16)  # median floor area
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--busy", action="store_true", help="beside one CPU-bound process")
+    ap.add_argument("--json", help="write the runs and the ratios to this file")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         peer = str(one_floor_scenario(args.scenario, args.peer_seed, Path(tmp)))
@@ -92,15 +98,17 @@ def main() -> None:
         for r in range(args.rounds):
             cache = Path(tmp) / f"floors-{r}"  # empty: the first site run generates
             for label, sc in zip(labels, (peer, args.scenario, args.scenario), strict=True):
-                res = timed(sc, args.model, args.episodes, args.seed, str(cache))
+                res = timed(sc, args.model, args.episodes, args.seed, str(cache), args.busy)
                 runs[label].append(res)
                 print(label, json.dumps(res), flush=True)
     med = {k: {m: statistics.median(r[m] for r in v) for m in ("wall", "cpu", "children_cpu")}
            for k, v in runs.items()}  # fmt: skip
     fixed = med["one floor"]
+    ratios = {}
     for label in labels[1:]:
         site = med[label]
         cpu = (site["cpu"] + site["children_cpu"]) / (fixed["cpu"] + fixed["children_cpu"])
+        ratios[label] = {"wall": site["wall"] / fixed["wall"], "cpu": cpu}
         print(
             f"medians of {args.rounds}: {label} wall {site['wall']:.1f} s, CPU "
             f"{site['cpu']:.1f} + {site['children_cpu']:.1f} s (floor workers); one floor wall "
@@ -108,6 +116,11 @@ def main() -> None:
             f"{site['wall'] / fixed['wall']:.2f}, CPU {cpu:.2f}, CPU of the main process "
             f"{site['cpu'] / fixed['cpu']:.2f}"
         )
+
+    if args.json:
+        out = {"args": vars(args), "runs": runs, "medians": med, "ratios": ratios,
+               "load_average": os.getloadavg()}  # fmt: skip
+        Path(args.json).write_text(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":

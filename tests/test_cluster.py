@@ -28,6 +28,12 @@ RAY = str(Path(sys.executable).with_name("ray"))
 NODE = ["--node-ip-address=127.0.0.1", "--num-cpus=1", "--object-store-memory=100000000",
         "--disable-usage-stats"]  # fmt: skip
 
+# Ray 2.60 and later turn token authentication on for a head that finds a token, and a node or
+# driver given an explicit address does not infer it: one shared secret with the mode said
+# explicitly, in the environment of the nodes and of this driver before Ray reads its config
+# (older Ray ignores both).
+os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
+os.environ.setdefault("RAY_AUTH_MODE", "token")
 ray = pytest.importorskip("ray")
 
 
@@ -48,11 +54,8 @@ def _stop_group(pgid: int) -> None:
 
 @pytest.fixture(scope="module")
 def cluster():
-    """The address of a two-node Ray cluster on this machine. Ray 2.61 and later require a
-    token on every cluster: one shared secret, in the environment of the nodes and the driver
-    (older Ray ignores it)."""
-    token = os.environ.setdefault("RAY_AUTH_TOKEN", secrets.token_hex(16))
-    assert token
+    """The address of a two-node Ray cluster on this machine (token authentication: see the
+    module's environment above)."""
     port = _free_port()
     temp = tempfile.mkdtemp(prefix="dnray", dir="/tmp")  # short: Ray's socket paths are limited
     groups = []

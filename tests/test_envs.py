@@ -547,8 +547,8 @@ def test_gym_make_after_import_deconav_or_by_module_syntax(code):
 
 def test_a_step_with_an_active_mask_observes_those_environments_as_a_full_step_does():
     """``NavCore.step(actions, active=mask)`` (an evaluation's running episodes): the active
-    environments' observations and rewards are bitwise those of a full step; the others'
-    observations are left as they were."""
+    environments' observations, rewards and simulator state are bitwise those of a full step;
+    the others stand as they were (observation, pose, time, moving obstacles)."""
     from deconav.envs.core import NavCore
 
     opts = dict(obstacle_tracks=3, action_lookahead=10, path_hint=True)
@@ -560,7 +560,13 @@ def test_a_step_with_an_active_mask_observes_those_environments_as_a_full_step_d
     for _ in range(40):
         a = rng.integers(0, 15, 6)
         before = part.obs.copy()
+        sim_before = {k: getattr(part.sim, k).copy() for k in ("pose", "steps", "disc_pos")}
         out_full, out_part = full.step(a), part.step(a, active=active)
         np.testing.assert_array_equal(part.obs[active], full.obs[active])
         np.testing.assert_array_equal(out_part["reward"][active], out_full["reward"][active])
         np.testing.assert_array_equal(part.obs[~active], before[~active])
+        for k, was in sim_before.items():
+            np.testing.assert_array_equal(
+                getattr(part.sim, k)[active], getattr(full.sim, k)[active]
+            )
+            np.testing.assert_array_equal(getattr(part.sim, k)[~active], was[~active])

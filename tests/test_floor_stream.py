@@ -9,23 +9,27 @@ faster path must give it bitwise.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import ndimage
 
 from deconav.envs import load_scenario
 from deconav.envs.core import NavCore
-from deconav.envs.episodes import run_seeded_episodes
+from deconav.envs.episodes import EpisodeBatch, optimal_lengths, run_seeded_episodes
 from deconav.envs.layouts import (
     FLOOR_CACHE,
+    FirstEpisode,
     FloorCache,
     FloorStream,
     TrainingSeeds,
     base_seed,
     floor_of,
     floors_at_hand,
+    prepared_floor,
     site_floor,
 )
 from deconav.envs.sites import HELD_OUT_SEED
 from deconav.sim.distance import distance_to_obstacles
+from deconav.sim.geodesic import GeodesicField
 
 
 def _maps(rng, count):
@@ -112,6 +116,66 @@ def test_a_prefetched_and_a_cached_evaluation_are_the_inline_one(tmp_path, monke
                   "optimal"):  # fmt: skip
         np.testing.assert_array_equal(getattr(inline, field), getattr(ahead, field), field)
         np.testing.assert_array_equal(getattr(inline, field), getattr(cached, field), field)
+
+
+@pytest.mark.parametrize("scenario", ["site-dynamic", "env2-dynamic"])
+def test_chunks_run_in_one_batch_are_the_episodes_of_one_chunk(scenario):
+    """An evaluation in chunks runs them all in one batch (``NavCore.start_episodes``): every
+    episode, the short last chunk's too, is bitwise the one of a batch holding all seeds."""
+    seeds = [HELD_OUT_SEED + 40 + k for k in range(7)]
+    opts = dict(path_hint=True, obstacle_tracks=2, action_lookahead=10, beams=36,
+                reward={"progress_metric": "geodesic"})  # fmt: skip
+    if scenario.startswith("site"):
+        opts["lookahead_scan"] = True
+    whole = run_seeded_episodes(scenario, _act, seeds, max_batch=7, floor_workers=0, **opts)
+    chunks = run_seeded_episodes(scenario, _act, seeds, max_batch=3, floor_workers=0, **opts)
+    assert len(set(whole.outcome.tolist())) > 1 or len(set(whole.steps.tolist())) > 1
+    for field in ("outcome", "steps", "episode_return", "path_length", "min_clearance",
+                  "start", "goal", "smoothness", "optimal"):  # fmt: skip
+        a, b = getattr(whole, field), getattr(chunks, field)
+        if a is None:
+            assert b is None
+        else:
+            np.testing.assert_array_equal(a, b, field)
+
+
+def test_a_worker_floor_brings_its_first_episodes_maps_and_they_are_the_fresh_ones():
+    """A floor prepared for an evaluation carries the distance maps of the episode of its own
+    seed (the goal a batch draws there), through a pickle (a worker's answer, the cache): each
+    bitwise a field's fresh computation on a fresh floor; a batch finds them."""
+    import pickle
+
+    sc = load_scenario("site-dynamic")
+    seed = HELD_OUT_SEED + 3
+    first = FirstEpisode(0.1, ("map", "plan"), True, None)
+    floor = pickle.loads(pickle.dumps(prepared_floor(sc, seed, None, first)))
+    fresh = site_floor(sc, seed)
+    opts = dict(path_hint=True, action_lookahead=10,
+                reward={"progress_metric": "geodesic", "geodesic_resolution": 0.1})  # fmt: skip
+    with floors_at_hand(sc, [fresh], None):
+        core = NavCore(sc, 1, seed=[seed], layout_seeds=[seed], **opts)
+    core.reset()
+    goal = tuple(core.sim.goal[0].tolist())
+    radius = sc.world.robot.collision_radius
+    for which, grid in (("map", fresh.arrays.world.grid), ("plan", fresh.plan)):
+        field = floor.field(which, radius, 0.1)
+        assert list(field.kept) == [goal], which
+        want = GeodesicField(grid, radius, 0.1).compute(*goal)
+        np.testing.assert_array_equal(field.compute(*goal), want)
+        np.testing.assert_array_equal(field.X, GeodesicField(grid, radius, 0.1).X)  # rebuilt
+    np.testing.assert_array_equal(floor.plan_clear, fresh.plan.framed().clearance)
+    start = tuple(core.sim.pose[0, :2].tolist())
+    assert list(floor.optimal) == [start + goal]  # L*, as optimal_lengths computes it
+    batch = EpisodeBatch(*([np.zeros(1)] * 6), core.sim.pose[:1].copy(), core.sim.goal[:1].copy())
+    batch.seeds = np.array([seed])
+    assert floor.optimal[start + goal] == optimal_lengths(sc, batch)[0]
+    with floors_at_hand(sc, [floor], None):  # a batch on the prepared floor: the same maps
+        ahead = NavCore(sc, 1, seed=[seed], layout_seeds=[seed], **opts)
+    ahead.reset()
+    assert ahead.reward_fields.fields[0] is floor.field("map", radius, 0.1)
+    np.testing.assert_array_equal(ahead.reward_fields.maps, core.reward_fields.maps)
+    np.testing.assert_array_equal(ahead.hint_fields.maps, core.hint_fields.maps)
+    np.testing.assert_array_equal(ahead.obs, core.obs)
 
 
 def test_a_cached_floor_is_the_fresh_floor_and_the_cache_keeps_its_limit(tmp_path):

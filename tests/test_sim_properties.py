@@ -253,6 +253,28 @@ def test_episodes_do_not_depend_on_batch_size(seed):
     np.testing.assert_array_equal(listed, eight.rng)
 
 
+@pytest.mark.parametrize("n, stepped", [(6, [0, 2, 5]), (40, list(range(1, 40, 2)))])
+def test_stepping_some_environments_leaves_the_others_standing(n, stepped):
+    """``BatchSim.step(cmd, rows)`` (few rows on this thread, many on the pool): the stepped
+    environments advance bitwise as in a full step; the others do not move at all."""
+    world = world_of("env2-dynamic")
+    full, part = BatchSim(world, n, seed=3), BatchSim(world, n, seed=3)
+    full.reset()
+    part.reset()
+    rows = np.array(stepped)
+    still = np.setdiff1d(np.arange(n), rows)
+    state = ("pose", "vel", "steps", "rng", "ranges", "clearance", "goal_dist", "heading_err",
+             "path_len", "min_clear", "disc_pos", "disc_vel", "collided", "truncated")  # fmt: skip
+    before = {k: getattr(part, k).copy() for k in state}
+    cmd = np.random.default_rng(0).uniform([0.0, -1.0], [0.26, 1.0], (30, n, 2))
+    for c in cmd:
+        full.step(c)
+        part.step(c, rows)
+    for k in state:
+        np.testing.assert_array_equal(getattr(part, k)[rows], getattr(full, k)[rows], err_msg=k)
+        np.testing.assert_array_equal(getattr(part, k)[still], before[k][still], err_msg=k)
+
+
 # --------------------------------------------------------------------------------------------
 # Starts and goals
 

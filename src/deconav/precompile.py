@@ -35,6 +35,7 @@ def precompile() -> float:
             env.reset(seed=0)
             for _ in range(3):
                 env.step(env.action_space.sample())
+            env.sim.step(np.zeros((16, 2)), np.arange(3))  # an evaluation's running few
             env.sim.scan(
                 np.array([1.0]), np.array([1.0]), np.array([0.0]), np.array([[2.0, 2.0, 0.3]])
             )

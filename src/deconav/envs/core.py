@@ -198,15 +198,19 @@ class NavCore:
         return self.scenario.known_plan
 
     def _field(self, i: int, grid) -> GeodesicField:
-        """A distance field on ``grid`` (None: environment ``i``'s true map), one per grid."""
+        """A distance field on ``grid`` (None: environment ``i``'s true map), one per grid (on
+        a site scenario the floor's own, perhaps built ahead by a worker)."""
+        res = self.config.reward.geodesic_resolution
+        if self.site_layouts is not None:
+            floor = self.site_layouts.floors[i]
+            which = "map" if grid is None else "plan"
+            return floor.field(which, self.world.robot.collision_radius, res)
         grid = self.sim.layout(i).world.grid if grid is None else grid
         held = self._fields.get(id(grid))
         if held is None or held[0] is not grid:  # (an id is reused once its grid is gone)
             if len(self._fields) > 4 * self.num_envs:  # floors long replaced
                 self._fields.clear()
-            field = GeodesicField(
-                grid, self.world.robot.collision_radius, self.config.reward.geodesic_resolution
-            )
+            field = GeodesicField(grid, self.world.robot.collision_radius, res)
             held = self._fields[id(grid)] = (grid, field)
         return held[1]
 
@@ -225,7 +229,10 @@ class NavCore:
     def _set_plan_clear(self, i: int) -> None:
         """Environment ``i``'s known plan as the lookahead's clearance field (the plan has its
         floor's cells, so it lies in the floor's slot frame)."""
-        field = self._plan(i).framed().clearance
+        if self.site_layouts is not None:
+            field = self.site_layouts.floors[i].plan_clearance()
+        else:
+            field = self._plan(i).framed().clearance
         h, w = field.shape
         if h > self.plan_clear.shape[1] or w > self.plan_clear.shape[2]:
             grown = np.zeros((self.num_envs, max(h, self.plan_clear.shape[1]),
@@ -456,6 +463,23 @@ class NavCore:
         frame, self.phi[rows] = self._observe(rows)
         self.obs[rows] = np.tile(frame, self.config.frame_stack)
 
+    def start_episodes(self, seeds: Any) -> None:
+        """Evaluation: environments ``0 .. len(seeds) - 1`` start the episodes of ``seeds``,
+        bitwise as a new core built with ``seed=seeds`` (and ``layout_seeds=seeds`` on a
+        site scenario) would; the other environments are left alone. One batch runs every
+        chunk of an evaluation: its arrays (a few hundred MB of floors) are allocated once."""
+        seeds = [int(s) for s in seeds]
+        if len(seeds) > self.num_envs:
+            raise ValueError(f"{len(seeds)} episodes for a batch of {self.num_envs}")
+        if self.site_layouts is not None:
+            for i, floor in self.site_layouts.assign(seeds):
+                self._put_floor(i, floor)
+        for i, s in enumerate(seeds):
+            self.sim.seed_env(i, s)
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[: len(seeds)] = True
+        self.reset(mask)
+
     def _track(self, rows: np.ndarray, new_episode: bool = False) -> None:
         """Fold the current scans of ``rows`` into their trackers (``obstacle_source:
         tracker``; new episodes start with no tracks). Once per control period, not per
@@ -477,14 +501,15 @@ class NavCore:
     def step(self, actions: Any, active: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Advance all environments (no reset). Returns reward, terminated, truncated, terms.
 
-        ``active``: a mask of the environments whose observation and reward are wanted (None:
-        all). The others are stepped, but their observation stays as it was and their reward
-        is that of a standing potential: an evaluation's finished episodes, which otherwise
-        cost a full observation (the lookahead above all) until the batch's last one ends."""
+        ``active``: a mask of the environments to advance (None: all): an evaluation's
+        finished episodes, which otherwise cost a full step and observation (the scan and the
+        lookahead above all) until the batch's last one ends. The others stand as they are:
+        not simulated, their observation kept, their reward that of a standing potential
+        (their actions are not read)."""
         cmd = self.commands(actions)
         sim = self.sim
-        sim.step(cmd)
         rows = self._every if active is None else np.flatnonzero(active)
+        sim.step(cmd, None if active is None else rows)
         self._track(rows)
         self.prev_cmd[:] = cmd
         cfg = self.config.reward

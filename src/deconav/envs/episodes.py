@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from deconav.envs.core import RUNNING, NavCore
-from deconav.envs.layouts import FloorCache, FloorStream, floors_at_hand
+from deconav.envs.core import RUNNING, NavCore, env_config
+from deconav.envs.layouts import FirstEpisode, FloorCache, FloorStream, floors_at_hand
 from deconav.envs.scenario import Scenario, load_scenario
+from deconav.sim.geodesic import GeodesicField
 
 
 @dataclass
@@ -74,15 +75,20 @@ def run_seeded_episodes(
     stream = None
     if sc.site is not None and workers > 0 and len(seeds) > 0:
         # ahead = a chunk: asking for a chunk's first floor puts the next chunk in preparation
-        beams = env_options.get("beams")
-        stream = FloorStream(sc, seeds, beams, workers, ahead=max_batch, cache=FloorCache())
+        first = _first_episode(sc, env_options)
+        stream = FloorStream(sc, seeds, first.beams, workers, max_batch, FloorCache(), first)
     parts = []
+    core = None  # one batch for every chunk: its arrays are allocated (page by page) once
     try:
         for lo in range(0, len(seeds), max_batch):
             chunk = seeds[lo : lo + max_batch]
             floors = [] if stream is None else [stream.get(lo + k) for k in range(len(chunk))]
             with floors_at_hand(sc, floors, env_options.get("beams")):
-                core = _batch_of(sc, chunk, env_options)
+                if core is None:
+                    core = _batch_of(sc, chunk, env_options)
+                    core.reset()
+                else:
+                    core.start_episodes(chunk)
             parts.append(_run_chunk(core, act, chunk))
     finally:
         if stream is not None:
@@ -100,12 +106,23 @@ def run_seeded_episodes(
 
 def default_floor_workers() -> int:
     """Background processes an evaluation on a site scenario generates floors in: one per
-    core beyond the first, at least one (the stepping keeps a core busy)."""
-    return max(1, min(4, (os.cpu_count() or 1) - 1))
+    core (at most 4). A floor costs a few times an episode's stepping, so the stepping
+    process waits for floors on a first run and shares its core; on a cached run the
+    workers only read files."""
+    return max(1, min(4, os.cpu_count() or 1))
 
 
 _FIELDS = ("outcome", "steps", "episode_return", "path_length", "min_clearance", "start", "goal",
            "smoothness", "optimal")  # fmt: skip
+
+
+def _first_episode(sc: Scenario, env_options: dict) -> FirstEpisode:
+    """What the floor workers compute ahead for each episode (:class:`FirstEpisode`)."""
+    cfg = env_config(sc, {k: v for k, v in env_options.items() if k != "reward"},
+                     env_options.get("reward"))  # fmt: skip
+    geodesic = cfg.reward.shaping and cfg.reward.progress_metric == "geodesic"
+    grids = ("map",) * geodesic + ("plan",) * cfg.path_hint
+    return FirstEpisode(cfg.reward.geodesic_resolution, grids, cfg.action_lookahead > 0, cfg.beams)
 
 
 def _batch_of(sc: Scenario, seeds: np.ndarray, env_options: dict) -> NavCore:
@@ -116,23 +133,27 @@ def _batch_of(sc: Scenario, seeds: np.ndarray, env_options: dict) -> NavCore:
 
 
 def _run_chunk(core: NavCore, act, seeds: np.ndarray) -> EpisodeBatch:
+    """The episodes just started in environments ``0 .. len(seeds) - 1`` of ``core``, to
+    their ends (the batch's other environments stand)."""
     n = len(seeds)
-    core.reset()
-    start, goal = core.sim.pose.copy(), core.sim.goal.copy()
+    start, goal = core.sim.pose[:n].copy(), core.sim.goal[:n].copy()
     optimal = None
     if core.site_layouts is not None:  # each floor's L*, while the floors are at hand
-        grids = [core.sim.layout(i).world.grid for i in range(n)]
-        optimal = _optimal(core.world, grids, start, goal)
-    outcome = np.zeros(n, dtype=np.int64)
-    steps = np.zeros(n, dtype=np.int64)
-    ret = np.zeros(n)
-    path = np.zeros(n)
-    clear = np.zeros(n)
-    turn_change = np.zeros(n)
-    running = np.ones(n, dtype=bool)
+        radius, tol = core.world.robot.collision_radius, core.world.episode.goal_tolerance
+        floors = core.site_layouts.floors
+        optimal = np.array([floors[i].optimal_length(start[i], goal[i], radius, tol)
+                            for i in range(n)])  # fmt: skip
+    size = core.num_envs
+    outcome = np.zeros(size, dtype=np.int64)
+    steps = np.zeros(size, dtype=np.int64)
+    ret = np.zeros(size)
+    path = np.zeros(size)
+    clear = np.zeros(size)
+    turn_change = np.zeros(size)
+    running = np.arange(size) < n
     while running.any():
         w_before = core.prev_cmd[:, 1].copy()
-        out = core.step(act(core.obs), active=running)  # finished episodes: not observed
+        out = core.step(_act_on(act, core.obs, running), active=running)  # finished: stand
         ret[running] += out["reward"][running]
         turn_change[running] += np.abs(core.prev_cmd[running, 1] - w_before[running])
         ended = running & (out["outcome"] != RUNNING)
@@ -142,8 +163,21 @@ def _run_chunk(core: NavCore, act, seeds: np.ndarray) -> EpisodeBatch:
             path[ended] = core.sim.path_len[ended]
             clear[ended] = core.sim.min_clear[ended]
             running &= ~ended
-    smooth = turn_change / np.maximum(steps, 1)
-    return EpisodeBatch(seeds, outcome, steps, ret, path, clear, start, goal, smooth, optimal)
+    smooth = turn_change[:n] / np.maximum(steps[:n], 1)
+    return EpisodeBatch(
+        seeds, outcome[:n], steps[:n], ret[:n], path[:n], clear[:n], start, goal, smooth, optimal
+    )
+
+
+def _act_on(act, obs: np.ndarray, running: np.ndarray) -> np.ndarray:
+    """``act`` on the running episodes' observations only (a finished episode's action is not
+    read: zeros, a valid index or command)."""
+    if running.all():
+        return np.asarray(act(obs))
+    some = np.asarray(act(obs[running]))
+    actions = np.zeros((len(running), *some.shape[1:]), dtype=some.dtype)
+    actions[running] = some
+    return actions
 
 
 def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray:
@@ -158,27 +192,17 @@ def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray
     if batch.optimal is not None:
         return batch.optimal
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    radius = sc.world.robot.collision_radius
     if sc.site is None:
-        grids = [sc.world.grid] * len(batch.seeds)
-    else:
-        grids = [episode_scenario(sc, int(s)).world.grid for s in batch.seeds]
-    return _optimal(sc.world, grids, batch.start, batch.goal)
-
-
-def _optimal(world, grids: list, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """:func:`optimal_lengths` of episodes from ``start`` to ``goal``, episode k on
-    ``grids[k]`` (a field per distinct grid)."""
-    from deconav.sim.geodesic import GeodesicField
-
-    fields: dict[int, GeodesicField] = {}
-    tol = world.episode.goal_tolerance
-    out = np.empty(len(grids))
-    for k, grid in enumerate(grids):
-        if id(grid) not in fields:
-            fields = {id(grid): GeodesicField(grid, world.robot.collision_radius)}  # keep one
-        field = fields[id(grid)]
-        d = field.compute(*goal[k])
-        out[k] = field.lookup(d, start[k, :1], start[k, 1:2])[0] - tol
+        fields = [GeodesicField(sc.world.grid, radius)] * len(batch.seeds)
+    else:  # one at a time: a floor's field is dropped with it
+        fields = (GeodesicField(episode_scenario(sc, int(s)).world.grid, radius)
+                  for s in batch.seeds)  # fmt: skip
+    tol = sc.world.episode.goal_tolerance
+    out = np.empty(len(batch.seeds))
+    for k, field in enumerate(fields):
+        d = field.compute(*batch.goal[k])
+        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
     return np.maximum(out, 1e-6)
 
 

@@ -30,6 +30,8 @@ import numpy as np
 
 from deconav.envs.scenario import Scenario
 from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
+from deconav.errors import DecoNavError
+from deconav.sim.geodesic import GeodesicField
 from deconav.sim.grid import OccupancyGrid
 from deconav.sim.slots import LayoutArrays, prepare_layout
 from deconav.sim.world import WorldSpec
@@ -44,6 +46,80 @@ class SiteFloor:
     """What the simulator steps on (``arrays.world``: map with clutter, discs)."""
     plan: OccupancyGrid
     """The known plan: what ``path_hint`` plans on."""
+    fields: dict[tuple, GeodesicField] = dataclasses.field(default_factory=dict, repr=False)
+    """Distance fields on this floor by ``(grid, clearance, resolution)``, built on first
+    use (:meth:`field`); an evaluation's worker builds them ahead (:func:`keep_first_episode`)."""
+    plan_clear: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    """The framed plan's clearance (the lookahead's static map), once asked for."""
+    optimal: dict[tuple, float] = dataclasses.field(default_factory=dict, repr=False)
+    """L* by ``(start x, start y, goal x, goal y)``, computed ahead (:meth:`optimal_length`)."""
+
+    def field(self, grid: str, clearance: float, resolution: float | None) -> GeodesicField:
+        """The distance field on the true map (``grid="map"``) or the plan (``"plan"``)."""
+        key = (grid, float(clearance), float(resolution or 0.0))
+        made = self.fields.get(key)
+        if made is None:
+            on = {"map": self.arrays.world.grid, "plan": self.plan}[grid]
+            made = self.fields[key] = GeodesicField(on, clearance, resolution or None)
+        return made
+
+    def optimal_length(self, start, goal, clearance: float, tolerance: float, keep=False):
+        """L* from ``start`` to within ``tolerance`` of ``goal`` on the true map, at its own
+        resolution (:func:`~deconav.envs.episodes.optimal_lengths`); ``keep``: remember it."""
+        key = (float(start[0]), float(start[1]), float(goal[0]), float(goal[1]))
+        if key in self.optimal:
+            return self.optimal[key]
+        field = GeodesicField(self.arrays.world.grid, clearance)
+        d = field.compute(key[2], key[3])
+        value = max(float(field.lookup(d, np.array([key[0]]), np.array([key[1]]))[0]) - tolerance,
+                    1e-6)  # fmt: skip
+        if keep:
+            self.optimal[key] = value
+        return value
+
+    def plan_clearance(self) -> np.ndarray:
+        """The clearance of the plan framed as the simulator's map is (float32)."""
+        if self.plan_clear is None:
+            self.plan_clear = self.plan.framed().clearance
+        return self.plan_clear
+
+
+@dataclass(frozen=True)
+class FirstEpisode:
+    """What an evaluation's floor worker computes ahead for the episode of the floor's own seed
+    (the one an evaluation drives on it), so that the stepping process finds it done: the
+    fields and distance-to-goal maps that :class:`~deconav.envs.NavCore` asks for at reset
+    (on ``grids``, at ``resolution``), the map of L* (the true map at its own resolution) and
+    the plan's clearance. A different request simply computes again: the values are the same.
+
+    Args:
+        resolution: the reward's ``geodesic_resolution`` (0: the map's).
+        grids: ``"map"`` (a geodesic reward), ``"plan"`` (the path hint).
+        plan_clear: the action lookahead reads the plan's clearance.
+        beams: the env's ``beams`` option.
+    """
+
+    resolution: float
+    grids: tuple[str, ...]
+    plan_clear: bool
+    beams: int | None
+
+
+def keep_first_episode(floor: SiteFloor, scenario: Scenario, first: FirstEpisode) -> SiteFloor:
+    """``floor`` with :class:`FirstEpisode`'s fields and maps computed (kept in it)."""
+    from deconav.sim import BatchSim
+
+    world = with_beams(scenario.world, first.beams)
+    sim = BatchSim(world, 1, [floor.seed], layouts=[floor.arrays], max_discs=max_discs(scenario))
+    sim.reset()  # the episode of seed ``floor.seed``: where it starts, where its goal is
+    gx, gy = sim.goal[0]
+    radius = world.robot.collision_radius
+    for grid in first.grids:
+        floor.field(grid, radius, first.resolution).keep(gx, gy)
+    floor.optimal_length(sim.pose[0], sim.goal[0], radius, world.episode.goal_tolerance, True)
+    if first.plan_clear:
+        floor.plan_clearance()
+    return floor
 
 
 def with_beams(world: WorldSpec, beams: int | None) -> WorldSpec:
@@ -83,34 +159,43 @@ class FloorCache:
         self.root = None if str(root).lower() in ("off", "0", "") else Path(root)
         mb = limit_mb if limit_mb is not None else float(os.environ.get(FLOOR_CACHE_LIMIT, 2000))
         self.limit = int(mb * 1e6)
+        self._unchecked = self.limit  # bytes written since the last trim: trim at the first
 
-    def key(self, scenario: Scenario, seed: int, beams: int | None) -> str:
+    def key(
+        self, scenario: Scenario, seed: int, beams: int | None, first: FirstEpisode | None = None
+    ) -> str:
         w = scenario.world
         parts = (repr(scenario.site), repr(w.robot), repr(w.lidar), repr(w.episode),
-                 repr(w.discs), beams, int(seed), _generator_version())  # fmt: skip
+                 repr(w.discs), beams, int(seed), repr(first), _generator_version())  # fmt: skip
         return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
 
-    def get(self, scenario: Scenario, seed: int, beams: int | None) -> SiteFloor:
-        """Floor ``seed``, read back or generated (and then written)."""
+    def get(
+        self, scenario: Scenario, seed: int, beams: int | None, first: FirstEpisode | None = None
+    ) -> SiteFloor:
+        """Floor ``seed`` (with ``first``'s maps), read back or generated (and then written)."""
         if self.root is None:
-            return site_floor(scenario, seed, beams)
-        path = self.root / f"{self.key(scenario, seed, beams)}.pkl.z"
+            return prepared_floor(scenario, seed, beams, first)
+        path = self.root / f"{self.key(scenario, seed, beams, first)}.pkl.z"
         try:
             floor = pickle.loads(zlib.decompress(path.read_bytes()))
             os.utime(path)  # recently used: kept longest
             return floor
         except (OSError, zlib.error, pickle.UnpicklingError, EOFError, AttributeError):
             pass
-        floor = site_floor(scenario, seed, beams)
+        floor = prepared_floor(scenario, seed, beams, first)
         self.root.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(zlib.compress(pickle.dumps(floor, protocol=5), 1))
+        self._unchecked += tmp.write_bytes(zlib.compress(pickle.dumps(floor, protocol=5), 1))
         os.replace(tmp, path)  # atomic: a reader sees a whole entry or none
-        self._trim()
+        if self._unchecked >= self.limit // 50:  # a trim stats every entry: 0.1 s at 10,000
+            self._trim()
+            self._unchecked = 0
         return floor
 
     def _trim(self) -> None:
-        """Remove the least recently used entries beyond the size limit."""
+        """Remove the least recently used entries beyond the size limit (run after every
+        2 % of the limit written by this process, so the cache may pass its limit by that
+        much per writing process until then)."""
         entries = []
         for p in self.root.glob("*.pkl.z"):
             with contextlib.suppress(OSError):
@@ -162,16 +247,28 @@ def base_seed(seed: int | None) -> int:
 _WORKER_SCENARIO: dict[str, Any] = {}
 
 
-def _init_worker(scenario: Scenario, beams: int | None, cache: FloorCache | None) -> None:
+def prepared_floor(
+    scenario: Scenario, seed: int, beams: int | None, first: FirstEpisode | None = None
+) -> SiteFloor:
+    """:func:`site_floor`, with ``first``'s maps computed ahead (None: none)."""
+    floor = site_floor(scenario, seed, beams)
+    return floor if first is None else keep_first_episode(floor, scenario, first)
+
+
+def _init_worker(
+    scenario: Scenario, beams: int | None, cache: FloorCache | None, first: FirstEpisode | None
+) -> None:
     from deconav.sim import set_sim_threads
 
     set_sim_threads(1)  # the workers only generate floors; the cores are for training
-    _WORKER_SCENARIO.update(scenario=scenario, beams=beams, cache=cache)
+    _WORKER_SCENARIO.update(scenario=scenario, beams=beams, cache=cache, first=first)
 
 
 def _worker_floor(seed: int) -> SiteFloor:
-    sc, beams, cache = (_WORKER_SCENARIO[k] for k in ("scenario", "beams", "cache"))
-    return site_floor(sc, seed, beams) if cache is None else cache.get(sc, seed, beams)
+    sc, beams, cache, first = (_WORKER_SCENARIO[k] for k in ("scenario", "beams", "cache", "first"))
+    if cache is None:
+        return prepared_floor(sc, seed, beams, first)
+    return cache.get(sc, seed, beams, first)
 
 
 class TrainingSeeds:
@@ -201,6 +298,8 @@ class FloorStream:
         ahead: floors kept in preparation beyond the one asked for.
         cache: floors read from and written to this disk cache (None: none; evaluation's
             held-out floors are drawn again and again, training's rarely).
+        first: an evaluation: each floor with the maps of its first episode (the episode of
+            its seed) computed ahead, :class:`FirstEpisode` (None: none).
     """
 
     def __init__(
@@ -211,8 +310,10 @@ class FloorStream:
         workers: int = 1,
         ahead: int = 8,
         cache: FloorCache | None = None,
+        first: FirstEpisode | None = None,
     ):
         self.scenario, self.seeds, self.beams, self.cache = scenario, seeds, beams, cache
+        self.first = first
         self.ahead = max(1, int(ahead))
         self._pending: dict[int, cf.Future] = {}
         self._pool = None
@@ -220,7 +321,7 @@ class FloorStream:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process running threads
             self._pool = cf.ProcessPoolExecutor(
                 workers, mp_context=ctx, initializer=_init_worker,
-                initargs=(scenario, beams, cache),
+                initargs=(scenario, beams, cache, first),
             )  # fmt: skip
 
     def seed_of(self, c: int) -> int:
@@ -233,8 +334,8 @@ class FloorStream:
         """Floor number ``c``, and the next ``ahead`` put in preparation."""
         if self._pool is None:
             if self.cache is not None:
-                return self.cache.get(self.scenario, self.seed_of(c), self.beams)
-            return site_floor(self.scenario, self.seed_of(c), self.beams)
+                return self.cache.get(self.scenario, self.seed_of(c), self.beams, self.first)
+            return prepared_floor(self.scenario, self.seed_of(c), self.beams, self.first)
         end = c + self.ahead + 1
         count = self._count()
         for k in range(c, end if count is None else min(end, count)):
@@ -330,6 +431,18 @@ class SiteLayouts:
         self.counter = self.num_envs
         self.episodes[:] = 0
         return list(enumerate(self.floors))
+
+    def assign(self, layout_seeds: list[int]) -> list[tuple[int, SiteFloor]]:
+        """Evaluation: environments ``0 .. len(layout_seeds) - 1`` on the floors of these
+        seeds (the ones at hand, :func:`floors_at_hand`); returns those that change floor."""
+        if not self.fixed:
+            raise DecoNavError("assign is for a batch built with layout_seeds (an evaluation)")
+        changes = []
+        for i, s in enumerate(layout_seeds):
+            if self.floors[i].seed != int(s):
+                self.floors[i] = floor_of(self.scenario, int(s), self.beams)
+                changes.append((i, self.floors[i]))
+        return changes
 
     def due(self, rows: np.ndarray) -> list[tuple[int, SiteFloor]]:
         """Environments of ``rows`` (about to start an episode) that change floor first, each

@@ -321,15 +321,24 @@ class BatchSim:
         reset = kernels.reset_kernel_serial if serial else kernels.reset_kernel
         reset(1 if serial else _chunks(len(rows)), rows, *self._kernel_args()[1])
 
-    def step(self, cmd: np.ndarray) -> None:
+    def step(self, cmd: np.ndarray, rows: np.ndarray | None = None) -> None:
         """Apply ``cmd[i] = (v, w)`` (m/s, rad/s; clipped to the robot's limits) for one period.
 
         Afterwards ``collided``, ``reached`` and ``truncated`` tell how each episode stands; the
         caller decides when to :meth:`reset`. Stepping a finished episode keeps simulating it.
+        ``rows``: step only these environments (indices); the others stand still, time and
+        all (an evaluation's finished episodes). Each environment's step reads only its own
+        state, so the stepped ones advance bitwise as in a full step.
         """
-        step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
-        chunks = 1 if self._serial else _chunks(len(self.pose))
-        step(chunks, np.ascontiguousarray(cmd, dtype=np.float64), *self._kernel_args()[0])
+        cmd = np.ascontiguousarray(cmd, dtype=np.float64)
+        if rows is None:
+            step = kernels.step_kernel_serial if self._serial else kernels.step_kernel
+            chunks = 1 if self._serial else _chunks(len(self.pose))
+            step(chunks, cmd, *self._kernel_args()[0])
+            return
+        rows = np.ascontiguousarray(rows, dtype=np.int64)
+        chunks = 1 if self._serial or len(rows) < 16 else _chunks(len(rows))
+        kernels.step_rows_kernel(chunks, rows, cmd, *self._kernel_args()[0])
 
     # -- kernel arguments ----------------------------------------------------------------------
 

@@ -59,6 +59,22 @@ class GeodesicField:
             self._blocked_flat
         ]
         self._near_d = (dist * res).ravel()[self._blocked_flat]
+        #: Distance maps computed ahead, by goal (:meth:`keep`): an evaluation's floor worker
+        #: computes its episode's, so that ``compute`` finds them.
+        self.kept: dict[tuple[float, float], np.ndarray] = {}
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in ("X", "Y")}  # rebuilt
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        (x0, y0), res, (rows, cols) = self.origin, self.res, self.shape
+        self.X, self.Y = np.meshgrid(x0 + (np.arange(cols) + 0.5) * res,
+                                     y0 + (np.arange(rows) + 0.5) * res)  # fmt: skip
+
+    def keep(self, gx: float, gy: float) -> None:
+        """Compute the map to goal ``(gx, gy)`` now and keep it for :meth:`compute`."""
+        self.kept[(float(gx), float(gy))] = self.compute(gx, gy)
 
     def compute(self, gx: float, gy: float, within: float = 0.0) -> np.ndarray:
         """Distance map (metres, float32, ``shape``) from every cell to the goal ``(gx, gy)``.
@@ -66,8 +82,12 @@ class GeodesicField:
         Cells cut off from the goal get ``inf``. ``within`` > 0: march only about this far
         (m) from the goal; the cells not reached get ``inf``, the others their value of the
         whole march, bitwise (fast marching freezes cells in order of distance: this stops it
-        early, and every cell up to ``within - res`` is reached).
+        early, and every cell up to ``within - res`` is reached). A map kept for this goal
+        (:meth:`keep`) is returned as a copy: the same values.
         """
+        kept = self.kept.get((float(gx), float(gy))) if within == 0.0 else None
+        if kept is not None:
+            return kept.copy()
         straight = np.hypot(self.X - gx, self.Y - gy)
         phi = straight - 0.75 * self.res
         if (phi >= 0).all():  # the goal between cell centres: make sure a zero contour exists

@@ -694,6 +694,19 @@ def step_kernel_serial(chunks, *args):
     _step_envs(0, args[0].shape[0], *args)
 
 
+@njit(cache=True, parallel=True, fastmath=_FAST)
+def step_rows_kernel(chunks, rows, *args):
+    """:func:`_step_envs` for environments ``rows`` (indices) only, in parallel, as ``chunks``
+    ranges of ``rows``; the others stand as they are. No serial twin: one compiled on this
+    thread alone rounded the clearance differently in the last bit (fastmath contracts by
+    context), this one gives the full step's values bitwise (tested)."""
+    n = rows.shape[0]
+    for c in prange(chunks):
+        lo, hi = _chunk_bounds(n, c, chunks)
+        for k in range(lo, hi):
+            _step_envs(rows[k], rows[k] + 1, *args)
+
+
 @njit(cache=True)
 def _reset_envs(
     rows, lo, hi, pose, vel, goal, steps, rng, path_len, min_clear,
