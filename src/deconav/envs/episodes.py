@@ -14,7 +14,13 @@ from typing import Any
 import numpy as np
 
 from deconav.envs.core import RUNNING, NavCore, env_config
-from deconav.envs.layouts import FirstEpisode, FloorCache, FloorStream, floors_at_hand
+from deconav.envs.layouts import (
+    FirstEpisode,
+    FloorCache,
+    FloorStream,
+    floors_at_hand,
+    optimal_length,
+)
 from deconav.envs.scenario import Scenario, load_scenario
 from deconav.sim.geodesic import GeodesicField
 
@@ -199,11 +205,8 @@ def optimal_lengths(scenario: str | Scenario, batch: EpisodeBatch) -> np.ndarray
         fields = (GeodesicField(episode_scenario(sc, int(s)).world.grid, radius)
                   for s in batch.seeds)  # fmt: skip
     tol = sc.world.episode.goal_tolerance
-    out = np.empty(len(batch.seeds))
-    for k, field in enumerate(fields):
-        d = field.compute(*batch.goal[k])
-        out[k] = field.lookup(d, batch.start[k, :1], batch.start[k, 1:2])[0] - tol
-    return np.maximum(out, 1e-6)
+    return np.array([optimal_length(field, batch.start[k], batch.goal[k], tol)
+                     for k, field in enumerate(fields)])  # fmt: skip
 
 
 def path_ratio(batch: EpisodeBatch, optimal: np.ndarray) -> np.ndarray:

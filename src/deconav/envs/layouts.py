@@ -37,6 +37,15 @@ from deconav.sim.slots import LayoutArrays, prepare_layout
 from deconav.sim.world import WorldSpec
 
 
+def optimal_length(field: GeodesicField, start, goal, tolerance: float) -> float:
+    """L* of one episode: the geodesic distance on ``field`` (the true map at its own
+    resolution, obstacles inflated by the collision radius) from ``start`` to ``goal``, less
+    the goal's ``tolerance`` (:func:`~deconav.envs.episodes.optimal_lengths`)."""
+    d = field.compute(float(goal[0]), float(goal[1]))
+    along = field.lookup(d, np.array([float(start[0])]), np.array([float(start[1])]))[0]
+    return max(float(along) - tolerance, 1e-6)
+
+
 @dataclass
 class SiteFloor:
     """One floor, ready for a slot of the batch."""
@@ -70,9 +79,7 @@ class SiteFloor:
         if key in self.optimal:
             return self.optimal[key]
         field = GeodesicField(self.arrays.world.grid, clearance)
-        d = field.compute(key[2], key[3])
-        value = max(float(field.lookup(d, np.array([key[0]]), np.array([key[1]]))[0]) - tolerance,
-                    1e-6)  # fmt: skip
+        value = optimal_length(field, key[:2], key[2:], tolerance)
         if keep:
             self.optimal[key] = value
         return value
