@@ -147,7 +147,7 @@ def test_a_worker_floor_brings_its_first_episodes_maps_and_they_are_the_fresh_on
 
     sc = load_scenario("site-dynamic")
     seed = HELD_OUT_SEED + 3
-    first = FirstEpisode(0.1, ("map", "plan"), True, None)
+    first = FirstEpisode(0.1, ("map", "plan"), True)
     floor = pickle.loads(pickle.dumps(prepared_floor(sc, seed, None, first)))
     fresh = site_floor(sc, seed)
     opts = dict(path_hint=True, action_lookahead=10,

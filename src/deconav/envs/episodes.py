@@ -82,7 +82,8 @@ def run_seeded_episodes(
     if sc.site is not None and workers > 0 and len(seeds) > 0:
         # ahead = a chunk: asking for a chunk's first floor puts the next chunk in preparation
         first = _first_episode(sc, env_options)
-        stream = FloorStream(sc, seeds, first.beams, workers, max_batch, FloorCache(), first)
+        beams = env_options.get("beams")
+        stream = FloorStream(sc, seeds, beams, workers, max_batch, FloorCache(), first)
     parts = []
     core = None  # one batch for every chunk: its arrays are allocated (page by page) once
     try:
@@ -128,7 +129,7 @@ def _first_episode(sc: Scenario, env_options: dict) -> FirstEpisode:
                      env_options.get("reward"))  # fmt: skip
     geodesic = cfg.reward.shaping and cfg.reward.progress_metric == "geodesic"
     grids = ("map",) * geodesic + ("plan",) * cfg.path_hint
-    return FirstEpisode(cfg.reward.geodesic_resolution, grids, cfg.action_lookahead > 0, cfg.beams)
+    return FirstEpisode(cfg.reward.geodesic_resolution, grids, cfg.action_lookahead > 0)
 
 
 def _batch_of(sc: Scenario, seeds: np.ndarray, env_options: dict) -> NavCore:

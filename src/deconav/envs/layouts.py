@@ -103,20 +103,21 @@ class FirstEpisode:
         resolution: the reward's ``geodesic_resolution`` (0: the map's).
         grids: ``"map"`` (a geodesic reward), ``"plan"`` (the path hint).
         plan_clear: the action lookahead reads the plan's clearance.
-        beams: the env's ``beams`` option.
     """
 
     resolution: float
     grids: tuple[str, ...]
     plan_clear: bool
-    beams: int | None
 
 
-def keep_first_episode(floor: SiteFloor, scenario: Scenario, first: FirstEpisode) -> SiteFloor:
-    """``floor`` with :class:`FirstEpisode`'s fields and maps computed (kept in it)."""
+def keep_first_episode(
+    floor: SiteFloor, scenario: Scenario, beams: int | None, first: FirstEpisode
+) -> SiteFloor:
+    """``floor`` (prepared with the env's ``beams``) with :class:`FirstEpisode`'s fields and
+    maps computed (kept in it)."""
     from deconav.sim import BatchSim
 
-    world = with_beams(scenario.world, first.beams)
+    world = with_beams(scenario.world, beams)
     sim = BatchSim(world, 1, [floor.seed], layouts=[floor.arrays], max_discs=max_discs(scenario))
     sim.reset()  # the episode of seed ``floor.seed``: where it starts, where its goal is
     gx, gy = sim.goal[0]
@@ -259,7 +260,7 @@ def prepared_floor(
 ) -> SiteFloor:
     """:func:`site_floor`, with ``first``'s maps computed ahead (None: none)."""
     floor = site_floor(scenario, seed, beams)
-    return floor if first is None else keep_first_episode(floor, scenario, first)
+    return floor if first is None else keep_first_episode(floor, scenario, beams, first)
 
 
 def _init_worker(

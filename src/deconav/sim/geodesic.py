@@ -42,9 +42,7 @@ class GeodesicField:
         self.res = res
         self.origin = (x0, y0)
         self.shape = (rows, cols)
-        xs = x0 + (np.arange(cols) + 0.5) * res
-        ys = y0 + (np.arange(rows) + 0.5) * res
-        self.X, self.Y = np.meshgrid(xs, ys)
+        self.X, self.Y = self._cell_centres()
         r, c = grid.world_to_cell(self.X, self.Y)
         r = np.clip(r, 0, grid.shape[0] - 1)
         c = np.clip(c, 0, grid.shape[1] - 1)
@@ -68,9 +66,12 @@ class GeodesicField:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self.X, self.Y = self._cell_centres()
+
+    def _cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """World ``(X, Y)`` of every marching cell's centre, ``shape`` each."""
         (x0, y0), res, (rows, cols) = self.origin, self.res, self.shape
-        self.X, self.Y = np.meshgrid(x0 + (np.arange(cols) + 0.5) * res,
-                                     y0 + (np.arange(rows) + 0.5) * res)  # fmt: skip
+        return np.meshgrid(x0 + (np.arange(cols) + 0.5) * res, y0 + (np.arange(rows) + 0.5) * res)
 
     def keep(self, gx: float, gy: float) -> None:
         """Compute the map to goal ``(gx, gy)`` now and keep it for :meth:`compute`."""
