@@ -53,12 +53,14 @@ def test_tracks_follow_the_true_discs():
             if core.step(np.array([nav.action or 0]))["terminated"][0]:
                 break
     assert seen > 200
-    # Measured 2026-12-18: 0.94 of the hit discs tracked (a new one is reported when seen twice); position error median 0.036 m, 90th
-    # percentile 0.15 m; velocity error after 4 hits median 0.08, 90th percentile 0.22 m/s
-    # (bounces and the one-sided view of a disc); 1 % of tracks 0.3 m from any disc.
+    # Measured 2026-12-18 (centres fitted, fit_disc): 0.94 of the hit discs tracked (a new one
+    # is reported when seen twice); position error median 0.3 mm, 90th percentile 0.05 m (a disc
+    # seen by one ray); velocity error after 4 hits median 0.7 mm/s, 90th percentile 0.14 m/s
+    # (bounces); 1 % of tracks 0.3 m from any disc. Before the fit (returns pushed one radius
+    # along their rays and averaged): 0.036 m and 0.15 m, 0.08 and 0.22 m/s.
     assert found / seen >= 0.9
-    assert np.median(pos_err) < 0.06 and np.percentile(pos_err, 90) < 0.2
-    assert np.median(vel_err) < 0.12 and np.percentile(vel_err, 90) < 0.3
+    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.1
+    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.25
     assert false_tracks <= 0.05 * tracks_seen
 
 
@@ -107,3 +109,49 @@ def test_a_disc_that_leaves_is_dropped():
         steps += 1
     # From about 0.5 m, 1 m/s: beyond 3.5 m + 0.15 m of range after about 2.2 s.
     assert 8 <= steps <= 14
+
+
+def _near_side_returns(centre, radius: float, beams: int) -> np.ndarray:
+    """Base-frame returns of a disc at ``centre`` (base frame) for a ``beams``-ray scan from the
+    origin: each ray's first crossing of the circle (ray-circle intersection, exact)."""
+    out = []
+    for a in np.arange(beams) * (2 * math.pi / beams):
+        u = np.array([math.cos(a), math.sin(a)])
+        t = float(u @ centre)
+        disc = t * t - (float(centre @ centre) - radius**2)
+        if disc >= 0.0 and t > 0.0:
+            out.append(u * (t - math.sqrt(disc)))
+    return np.array(out).reshape(-1, 2)
+
+
+def test_disc_centre_is_the_circle_through_its_returns():
+    # Exact returns of a 0.15 m disc at 0.5-2.5 m ahead: with two or more returns the centre is the
+    # disc's to 1e-9 m. Pushing each return 0.15 m along its ray and averaging (the estimate
+    # before fit_disc) lands beyond the disc, by up to 0.15 (1 - cos phi) per return.
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2)
+    pose = np.array([-1.5, 0.0, 0.0])  # facing down the room's free middle: no map return
+    rng = np.random.default_rng(0)
+    tested, pushed_err = 0, []
+    for _ in range(100):
+        r, b = rng.uniform(0.5, 2.5), rng.uniform(-0.15, 0.15)
+        centre = r * np.array([math.cos(b), math.sin(b)])
+        points = _near_side_returns(centre, 0.15, 360)
+        z = tracker.detect(points, pose)
+        assert len(z) == 1
+        assert np.hypot(*(z[0] - pose[:2] - centre)) < 1e-9
+        d = np.linalg.norm(points, axis=1, keepdims=True)
+        pushed_err.append(np.linalg.norm((points + 0.15 * points / d).mean(0)) - r)
+        tested += 1
+    assert tested == 100 and np.median(pushed_err) > 0.01  # what the fit removes: a far bias
+
+
+def test_a_cluster_that_is_no_disc_keeps_its_first_estimate():
+    # Returns along a straight wall missing from the map: no circle of the radius fits them, and
+    # the fit may not move the estimate by more than the radius from the pushed mean.
+    from deconav.envs.tracking import fit_disc
+
+    wall = np.c_[np.full(9, 1.0), np.linspace(-0.4, 0.4, 9)]
+    start = wall.mean(0) + [0.15, 0.0]
+    x, y = fit_disc(wall, start[0], start[1], 0.15)
+    assert math.hypot(x - start[0], y - start[1]) <= 0.15

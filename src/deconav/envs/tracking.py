@@ -7,8 +7,8 @@
 * A return is the map's if the static map's clearance at it is below ``static_tolerance`` plus
   four standard deviations of the scanner's range noise (``range_noise`` times the range).
 * Returns closer than ``cluster_gap`` to each other form one cluster (single linkage).
-* A cluster's centre: each return pushed ``radius`` further along its ray (a return lies on the
-  near side of a disc), averaged.
+* A cluster's centre: the least-squares circle of the disc radius through its returns
+  (:func:`fit_disc`), from the mean of the returns pushed ``radius`` along their rays.
 * Clusters are assigned to the tracks' predictions by the Hungarian method on distance, within
   ``gate``; an unassigned cluster starts a track (velocity 0, uncertain); a track unseen for more
   than ``max_misses`` updates (occluded, or gone) or predicted beyond the lidar's range is dropped.
@@ -39,11 +39,11 @@ __all__ = ["LidarTracker", "TrackerBatch"]
 
 
 @njit(cache=True)
-def _cluster_centres(points, behind, gap):
-    """Single-linkage clusters of ``points (k, 2)`` (closer than ``gap``: one cluster), and
-    the mean of ``behind`` (the same returns pushed to the disc centre) over each, ``(c, 2)``,
-    clusters in the order of their first point. A scan has at most a few hundred returns, so
-    the k^2 pairs are cheaper than a k-d tree and a sparse graph (0.6 ms a call in SciPy)."""
+def _cluster_labels(points, gap):
+    """Single-linkage clusters of ``points (k, 2)`` (closer than ``gap``: one cluster): each
+    point's cluster, numbered in the order of their first point, and the number of clusters.
+    A scan has at most a few hundred returns, so the k^2 pairs are cheaper than a k-d tree and
+    a sparse graph (0.6 ms a call in SciPy)."""
     k = points.shape[0]
     parent = np.arange(k)
     gap2 = gap * gap
@@ -59,26 +59,54 @@ def _cluster_centres(points, behind, gap):
                     rb = parent[rb]
                 if ra != rb:
                     parent[max(ra, rb)] = min(ra, rb)  # the root is the cluster's first point
-    label = np.full(k, -1)
-    sums = np.zeros((k, 2))
-    count = np.zeros(k)
+    root_label = np.full(k, -1)
+    label = np.empty(k, dtype=np.int64)
     c = 0
     for a in range(k):
         r = a
         while parent[r] != r:
             r = parent[r]
-        if label[r] < 0:
-            label[r] = c
+        if root_label[r] < 0:
+            root_label[r] = c
             c += 1
-        j = label[r]
-        sums[j, 0] += behind[a, 0]
-        sums[j, 1] += behind[a, 1]
-        count[j] += 1.0
-    out = np.empty((c, 2))
-    for j in range(c):
-        out[j, 0] = sums[j, 0] / count[j]
-        out[j, 1] = sums[j, 1] / count[j]
-    return out
+        label[a] = root_label[r]
+    return label, c
+
+
+@njit(cache=True)
+def fit_disc(points, cx, cy, radius, iterations=8):
+    """The centre of a circle of known ``radius`` through ``points (k, 2)``, from ``(cx, cy)``:
+    least squares on the distances, ``min sum (|p - c| - radius)^2`` (damped Gauss-Newton).
+
+    Why: a disc's returns lie on its near arc, so a return pushed ``radius`` along its ray
+    overshoots the centre by ``radius (1 - cos phi)`` at ``phi`` off the line of sight; the
+    mean of the pushed returns lies beyond the disc, on the side that lets a robot pass too
+    close. One return (or a degenerate arc) leaves the damped direction at the start; a fit
+    that wanders more than ``radius`` from it (returns not of a disc: clutter missing from
+    the map) keeps the start."""
+    x, y = cx, cy
+    damping = 1e-6
+    for _ in range(iterations):
+        a00 = a01 = a11 = b0 = b1 = 0.0
+        for i in range(points.shape[0]):
+            dx, dy = x - points[i, 0], y - points[i, 1]
+            d = max(math.hypot(dx, dy), 1e-9)
+            jx, jy, e = dx / d, dy / d, d - radius
+            a00 += jx * jx
+            a01 += jx * jy
+            a11 += jy * jy
+            b0 += jx * e
+            b1 += jy * e
+        a00 += damping
+        a11 += damping
+        det = a00 * a11 - a01 * a01
+        sx, sy = (a11 * b0 - a01 * b1) / det, (a00 * b1 - a01 * b0) / det
+        x, y = x - sx, y - sy
+        if sx * sx + sy * sy < 1e-24:
+            break
+    if math.hypot(x - cx, y - cy) > radius:
+        return cx, cy
+    return x, y
 
 
 class LidarTracker:
@@ -213,7 +241,7 @@ class LidarTracker:
 def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap):
     """Disc centres ``(c, 2)`` in the world from base-frame returns ``points (k, 2)`` at
     ``pose``: the returns whose static-map clearance exceeds ``tolerance + noise4 * range``,
-    each pushed ``radius`` further along its ray, averaged per cluster (:func:`_cluster_centres`)."""
+    clustered (:func:`_cluster_labels`), each cluster's centre fitted (:func:`fit_disc`)."""
     k = points.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     world = np.empty((k, 2))
@@ -231,7 +259,17 @@ def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius
         behind[n, 0] = wx + radius * (wx - pose[0]) / d
         behind[n, 1] = wy + radius * (wy - pose[1]) / d
         n += 1
-    return _cluster_centres(world[:n], behind[:n], gap)
+    label, count = _cluster_labels(world[:n], gap)
+    out = np.zeros((count, 2))
+    size = np.zeros(count)
+    for a in range(n):
+        out[label[a], 0] += behind[a, 0]
+        out[label[a], 1] += behind[a, 1]
+        size[label[a]] += 1.0
+    for j in range(count):
+        mine = world[:n][label == j]
+        out[j, 0], out[j, 1] = fit_disc(mine, out[j, 0] / size[j], out[j, 1] / size[j], radius)
+    return out
 
 
 @njit(cache=True)
