@@ -110,7 +110,7 @@ def test_a_prefetched_and_a_cached_evaluation_are_the_inline_one(tmp_path, monke
     inline = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=0)
     assert not list(tmp_path.iterdir())  # no workers: no cache
     ahead = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=1)
-    assert len(list(tmp_path.glob("*.pkl.z"))) == len(seeds)
+    assert len(list(tmp_path.glob(f"*{FloorCache.SUFFIX}"))) == len(seeds)
     cached = run_seeded_episodes("site-dynamic", _act, seeds, max_batch=3, floor_workers=1)
     for field in ("outcome", "steps", "episode_return", "path_length", "start", "goal",
                   "optimal"):  # fmt: skip
@@ -182,10 +182,10 @@ def test_a_cached_floor_is_the_fresh_floor_and_the_cache_keeps_its_limit(tmp_pat
     sc = load_scenario("site-dynamic")
     cache = FloorCache(tmp_path, limit_mb=1e-3)  # 1 kB: only the newest entry stays
     first = cache.get(sc, HELD_OUT_SEED + 1, None)
-    assert len(list(tmp_path.glob("*.pkl.z"))) == 0  # over the limit: trimmed at once
+    assert len(list(tmp_path.glob(f"*{FloorCache.SUFFIX}"))) == 0  # over the limit: trimmed at once
     cache = FloorCache(tmp_path, limit_mb=100)
     written = cache.get(sc, HELD_OUT_SEED + 1, None)
-    (entry,) = tmp_path.glob("*.pkl.z")
+    (entry,) = tmp_path.glob(f"*{FloorCache.SUFFIX}")
     read = cache.get(sc, HELD_OUT_SEED + 1, None)
     assert read is not written
     for floor in (first, written, read):

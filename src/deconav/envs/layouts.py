@@ -17,16 +17,17 @@ import concurrent.futures as cf
 import contextlib
 import dataclasses
 import hashlib
+import math
 import multiprocessing
 import os
 import pickle
-import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import zstandard
 
 from deconav.envs.scenario import Scenario
 from deconav.envs.sites import HELD_OUT_SEED, episode_scenario
@@ -40,9 +41,18 @@ from deconav.sim.world import WorldSpec
 def optimal_length(field: GeodesicField, start, goal, tolerance: float) -> float:
     """L* of one episode: the geodesic distance on ``field`` (the true map at its own
     resolution, obstacles inflated by the collision radius) from ``start`` to ``goal``, less
-    the goal's ``tolerance`` (:func:`~deconav.envs.episodes.optimal_lengths`)."""
-    d = field.compute(float(goal[0]), float(goal[1]))
-    along = field.lookup(d, np.array([float(start[0])]), np.array([float(start[1])]))[0]
+    the goal's ``tolerance`` (:func:`~deconav.envs.episodes.optimal_lengths`).
+
+    The march goes about 1.6 times the straight distance first (most paths are shorter): where
+    it reached the four cells round ``start``, they hold their values of the whole march
+    (:meth:`GeodesicField.compute`), so L* is the same, bitwise; else the whole march."""
+    gx, gy = float(goal[0]), float(goal[1])
+    sx, sy = np.array([float(start[0])]), np.array([float(start[1])])
+    along = np.inf
+    for within in (1.6 * math.hypot(sx[0] - gx, sy[0] - gy) + 1.0, 0.0):
+        along = field.lookup(field.compute(gx, gy, within), sx, sy)[0]
+        if np.isfinite(along):
+            break
     return max(float(along) - tolerance, 1e-6)
 
 
@@ -158,6 +168,9 @@ class FloorCache:
     NumPy / SciPy / scikit-fmm writes new entries). A floor read back is the floor written,
     bitwise (tested); a damaged entry is generated again."""
 
+    SUFFIX = ".pkl.zst"
+    """A floor's file: its key, then this (a pickle, Zstandard level 1: 3 ms a floor)."""
+
     def __init__(self, root: str | Path | None = None, limit_mb: float | None = None):
         if root is None:
             root = os.environ.get(FLOOR_CACHE)
@@ -183,17 +196,18 @@ class FloorCache:
         """Floor ``seed`` (with ``first``'s maps), read back or generated (and then written)."""
         if self.root is None:
             return prepared_floor(scenario, seed, beams, first)
-        path = self.root / f"{self.key(scenario, seed, beams, first)}.pkl.z"
+        path = self.root / f"{self.key(scenario, seed, beams, first)}{self.SUFFIX}"
         try:
-            floor = pickle.loads(zlib.decompress(path.read_bytes()))
+            floor = pickle.loads(zstandard.ZstdDecompressor().decompress(path.read_bytes()))
             os.utime(path)  # recently used: kept longest
             return floor
-        except (OSError, zlib.error, pickle.UnpicklingError, EOFError, AttributeError):
+        except (OSError, zstandard.ZstdError, pickle.UnpicklingError, EOFError, AttributeError):
             pass
         floor = prepared_floor(scenario, seed, beams, first)
         self.root.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        self._unchecked += tmp.write_bytes(zlib.compress(pickle.dumps(floor, protocol=5), 1))
+        blob = zstandard.ZstdCompressor(level=1).compress(pickle.dumps(floor, protocol=5))
+        self._unchecked += tmp.write_bytes(blob)
         os.replace(tmp, path)  # atomic: a reader sees a whole entry or none
         if self._unchecked >= self.limit // 50:  # a trim stats every entry: 0.1 s at 10,000
             self._trim()
@@ -204,8 +218,11 @@ class FloorCache:
         """Remove the least recently used entries beyond the size limit (run after every
         2 % of the limit written by this process, so the cache may pass its limit by that
         much per writing process until then)."""
+        for p in self.root.glob("*.pkl.z"):  # the zlib files before 2026-12-18: never read
+            with contextlib.suppress(OSError):
+                p.unlink()
         entries = []
-        for p in self.root.glob("*.pkl.z"):
+        for p in self.root.glob(f"*{self.SUFFIX}"):
             with contextlib.suppress(OSError):
                 st = p.stat()
                 entries.append((st.st_mtime, st.st_size, p))

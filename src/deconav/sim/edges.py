@@ -93,6 +93,13 @@ class EdgeIndex:
     split: np.ndarray
     tile_edges: np.ndarray
 
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "tile_edges"}  # rebuilt
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)  # a frozen dataclass: its fields are set as __init__ does
+        object.__setattr__(self, "tile_edges", np.ascontiguousarray(self.edges[self.index].T))
+
     @property
     def kernel_args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What the compiled cast reads: ``(tile_edges, split, start, geometry)``."""
