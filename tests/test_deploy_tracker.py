@@ -53,15 +53,16 @@ def test_tracks_follow_the_true_discs():
             if core.step(np.array([nav.action or 0]))["terminated"][0]:
                 break
     assert seen > 200
-    # Measured 2026-12-18 (centres fitted, fit_disc): 0.94 of the hit discs tracked (a new one
-    # is reported when seen twice); position error median 0.3 mm, 90th percentile 0.05 m (a disc
-    # seen by one ray); velocity error after 4 hits median 0.7 mm/s, 90th percentile 0.14 m/s
-    # (bounces); 1 % of tracks 0.3 m from any disc. Before the fit (returns pushed one radius
+    # Measured 2026-12-18 (centres fitted, fit_disc; a one-ray disc's spread across its ray in
+    # the measurement covariance): 0.94 of the hit discs tracked (a new one is reported when
+    # seen twice); position error median 0.3 mm, 90th percentile 0.037 m (discs seen by one
+    # ray); velocity error after 4 hits median 0.6 mm/s, 90th percentile 0.13 m/s (bounces);
+    # 0.3 % of tracks 0.3 m from any disc. Before the fit (returns pushed one radius
     # along their rays and averaged): 0.036 m and 0.15 m, 0.08 and 0.22 m/s.
     assert found / seen >= 0.9
-    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.1
-    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.25
-    assert false_tracks <= 0.05 * tracks_seen
+    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.08
+    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.2
+    assert false_tracks <= 0.02 * tracks_seen
 
 
 def test_no_tracks_from_walls_with_a_noisy_scanner():
@@ -155,3 +156,18 @@ def test_a_cluster_that_is_no_disc_keeps_its_first_estimate():
     start = wall.mean(0) + [0.15, 0.0]
     x, y = fit_disc(wall, start[0], start[1], 0.15)
     assert math.hypot(x - start[0], y - start[1]) <= 0.15
+
+
+def test_a_disc_seen_by_one_ray_is_uncertain_across_it():
+    # One return at 2 m straight ahead: along the ray the centre is known (meas_std and the
+    # range noise), across it anywhere within a radius (uniform: variance r^2 / 3). Three
+    # returns: no direction is singled out.
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2, meas_std=0.04, range_noise=0.01)
+    pose = np.array([-1.5, 0.0, 0.0])
+    (z,), (cov,) = tracker.measure(np.array([[1.85, 0.0]]), pose)
+    np.testing.assert_allclose(z, [-1.5 + 2.0, 0.0])
+    along = 0.04**2 + (0.01 * 2.0) ** 2
+    np.testing.assert_allclose(cov, [[along, 0.0], [0.0, along + 0.15**2 / 3]], atol=1e-15)
+    _, (cov3,) = tracker.measure(_near_side_returns(np.array([2.0, 0.3]), 0.15, 360), pose)
+    assert cov3[0, 1] == 0.0 and cov3[0, 0] == cov3[1, 1] < along

@@ -13,7 +13,9 @@
   ``gate``; an unassigned cluster starts a track (velocity 0, uncertain); a track unseen for more
   than ``max_misses`` updates (occluded, or gone) or predicted beyond the lidar's range is dropped.
 * Each track is a constant-velocity Kalman filter (state x, y, vx, vy; white-acceleration process
-  noise ``accel_std``, position measurements of ``meas_std``).
+  noise ``accel_std``). A centre's covariance: ``meas_std`` squared plus the range noise over
+  the cluster's returns; for a disc seen by one ray, also the radius's spread across the ray
+  (:meth:`LidarTracker.measure`).
 
 Positions are in the frame of the pose given to :meth:`LidarTracker.update` (the map's).
 
@@ -123,7 +125,7 @@ class LidarTracker:
         cluster_gap: returns closer than this belong to one obstacle (m).
         gate: farthest a cluster may be from a track's prediction to update it (m).
         max_misses: updates a track survives unseen.
-        meas_std: standard deviation of a cluster centre (m).
+        meas_std: standard deviation of a fitted centre (m), before the range noise.
         accel_std: standard deviation of the obstacles' acceleration (m/s^2).
         velocity_std: standard deviation of a new track's velocity (m/s), which starts at 0.
         confirm: times a track must be seen before it is reported.
@@ -185,12 +187,29 @@ class LidarTracker:
 
     def detect(self, points: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
-        return detect_discs(
+        return self.measure(points, pose)[0]
+
+    def measure(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Disc centres ``(c, 2)`` from base-frame returns ``(k, 2)`` at ``pose``, and their
+        covariances ``(c, 2, 2)``: ``meas_std`` squared plus the range noise at the disc's range
+        over the cluster's returns, and for a disc seen by one ray the radius's uniform spread
+        across that ray (its centre is anywhere within a radius to either side)."""
+        pose = np.asarray(pose, dtype=np.float64)
+        z, count = detect_discs(
             np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
-            np.asarray(pose, dtype=np.float64), self._clear, self._origin[0], self._origin[1],
+            pose, self._clear, self._origin[0], self._origin[1],
             self._inv_res, self.static_tolerance, 4.0 * self.range_noise, self.radius,
             self.cluster_gap,
         )  # fmt: skip
+        ray = z - pose[:2]
+        rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
+        across = np.c_[-ray[:, 1], ray[:, 0]] / rng[:, None]
+        var = self.meas_var + (self.range_noise * rng) ** 2 / count
+        lateral = np.where(count == 1, self.radius**2 / 3.0, 0.0)
+        cov = var[:, None, None] * np.eye(2) + lateral[:, None, None] * (
+            across[:, :, None] * across[:, None, :]
+        )
+        return z, cov
 
     def update(
         self, points: np.ndarray, pose: np.ndarray, stamp: float | None = None
@@ -207,7 +226,7 @@ class LidarTracker:
         self.last_stamp = stamp
         pose = np.asarray(pose, dtype=np.float64)
         kalman_predict(self.x, self.P, dt, self.accel_var)
-        z = self.detect(points, pose)
+        z, cov = self.measure(points, pose)
         rows, cols = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         if len(self.x) and len(z):
             cost = np.hypot(*(self.x[:, None, :2] - z[None]).transpose(2, 0, 1))
@@ -215,7 +234,7 @@ class LidarTracker:
             ok = cost[rows, cols] <= self.gate
             rows, cols = rows[ok].astype(np.int64), cols[ok].astype(np.int64)
         self.x, self.P, self.misses, self.hits = kalman_update(
-            self.x, self.P, self.misses, self.hits, z, rows, cols, self.meas_var, pose,
+            self.x, self.P, self.misses, self.hits, z, rows, cols, cov, pose,
             self.radius, self.range_max, self.max_misses, self.velocity_var,
         )  # fmt: skip
         return self.tracks()
@@ -240,8 +259,9 @@ class LidarTracker:
 @njit(cache=True)
 def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap):
     """Disc centres ``(c, 2)`` in the world from base-frame returns ``points (k, 2)`` at
-    ``pose``: the returns whose static-map clearance exceeds ``tolerance + noise4 * range``,
-    clustered (:func:`_cluster_labels`), each cluster's centre fitted (:func:`fit_disc`)."""
+    ``pose``, and the returns of each ``(c,)``: the returns whose static-map clearance exceeds
+    ``tolerance + noise4 * range``, clustered (:func:`_cluster_labels`), each cluster's centre
+    fitted (:func:`fit_disc`)."""
     k = points.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     world = np.empty((k, 2))
@@ -269,7 +289,7 @@ def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius
     for j in range(count):
         mine = world[:n][label == j]
         out[j, 0], out[j, 1] = fit_disc(mine, out[j, 0] / size[j], out[j, 1] / size[j], radius)
-    return out
+    return out, size
 
 
 @njit(cache=True)
@@ -296,9 +316,10 @@ def kalman_predict(x, P, dt, accel_var):
 
 
 @njit(cache=True)
-def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, range_max,
+def kalman_update(x, P, misses, hits, z, rows, cols, cov, pose, radius, range_max,
                   max_misses, velocity_var):  # fmt: skip
-    """Tracks ``rows`` corrected by the position measurements ``z[cols]``, one new track per
+    """Tracks ``rows`` corrected by the position measurements ``z[cols]`` (covariances
+    ``cov[cols]``), one new track per
     unassigned measurement (velocity 0 of variance ``velocity_var``), and the tracks unseen for more
     than ``max_misses`` updates or predicted beyond the lidar's range dropped. Returns the new
     ``(x, P, misses, hits)``: the surviving tracks in order, then the new ones."""
@@ -308,9 +329,10 @@ def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, ran
     for q in range(rows.shape[0]):
         t, j = rows[q], cols[q]
         seen[t] = used[j] = True
-        s00, s01, s11 = P[t, 0, 0] + meas_var, P[t, 0, 1], P[t, 1, 1] + meas_var
-        det = s00 * s11 - s01 * P[t, 1, 0]
-        i00, i01, i10, i11 = s11 / det, -s01 / det, -P[t, 1, 0] / det, s00 / det
+        s00, s01 = P[t, 0, 0] + cov[j, 0, 0], P[t, 0, 1] + cov[j, 0, 1]
+        s10, s11 = P[t, 1, 0] + cov[j, 1, 0], P[t, 1, 1] + cov[j, 1, 1]
+        det = s00 * s11 - s01 * s10
+        i00, i01, i10, i11 = s11 / det, -s01 / det, -s10 / det, s00 / det
         K = np.empty((4, 2))
         for r in range(4):
             K[r, 0] = P[t, r, 0] * i00 + P[t, r, 1] * i10
@@ -333,7 +355,7 @@ def kalman_update(x, P, misses, hits, z, rows, cols, meas_var, pose, radius, ran
             miss, hit = 0, 1
             nx[n, 0], nx[n, 1], nx[n, 2], nx[n, 3] = z[t - m, 0], z[t - m, 1], 0.0, 0.0
             nP[n] = 0.0
-            nP[n, 0, 0] = nP[n, 1, 1] = meas_var
+            nP[n, :2, :2] = cov[t - m]
             nP[n, 2, 2] = nP[n, 3, 3] = velocity_var
         else:
             continue

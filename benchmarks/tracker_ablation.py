@@ -1,0 +1,115 @@
+"""What a tracker model loses to the lidar tracker, part by part (docs/deploy.md, "Why the fit").
+
+    python benchmarks/tracker_ablation.py [--model models/env2-dynamic/ppo-sca-lookahead-tracker]
+                                          [--episodes 200] [--seed 0]
+
+``deconav eval`` of one model trained on the tracker (``obstacle_source: tracker``), its
+scenario, the same seeds, with the tracker's output replaced after every scan by:
+
+* ``tracker``: nothing replaced (``deconav eval`` itself);
+* ``true-velocity`` / ``true-position`` / ``true-state``: each track's velocity, position or
+  both taken from the true disc nearest it (within 0.3 m);
+* ``visible-now`` / ``visible-10``: the true discs that some ray of the model's scan hits now
+  (or hit within the last 10 scans), nothing else: a perfect tracker that keeps what it saw;
+* ``truth``: the true discs within range, occlusion ignored (``obstacle_source: truth``).
+
+One JSON line per variant, then one for all. A diagnosis, not a feature: it swaps the arrays
+of ``NavCore.trackers`` (:class:`~deconav.envs.tracking.TrackerBatch`) after each update.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+import numpy as np
+
+from deconav.envs import core as core_module
+from deconav.envs.core import SUCCESS
+from deconav.envs.episodes import run_seeded_episodes
+from deconav.evaluation.rollout import load_checked_policy
+
+VARIANTS = ("tracker", "true-velocity", "true-position", "true-state", "visible-now",
+            "visible-10", "truth")  # fmt: skip
+_track = core_module.NavCore._track
+
+
+def _snap(core, rows, position: bool, velocity: bool) -> None:
+    """Each track's position and/or velocity from the true disc nearest it (within 0.3 m)."""
+    tb, s = core.trackers, core.sim
+    for i in rows:
+        for q in np.flatnonzero(tb.disc_active[i]):
+            d = np.hypot(*(s.disc_pos[i] - tb.disc_pos[i, q]).T)
+            d[~s.disc_active[i]] = np.inf
+            if len(d) and d.min() < 0.3:
+                j = int(d.argmin())
+                if position:
+                    tb.disc_pos[i, q] = s.disc_pos[i, j]
+                if velocity:
+                    tb.disc_vel[i, q] = s.disc_vel[i, j]
+
+
+def _visible(core, rows, new_episode: bool, memory: int) -> None:
+    """The true discs some ray hit within the last ``memory`` scans, as the tracker's output."""
+    tb, s = core.trackers, core.sim
+    m = s.disc_pos.shape[1]
+    if getattr(core, "_last_hit", None) is None:
+        core._last_hit = np.full((core.num_envs, m), -(10**9))
+    if new_episode:
+        core._last_hit[rows] = -(10**9)
+    beams = s.ranges.shape[1]
+    r_max = core.world.lidar.range_max
+    for i in rows:
+        angle = s.pose[i, 2] + np.arange(beams) * (2 * math.pi / beams)
+        hit = s.ranges[i] < r_max
+        px = s.pose[i, 0] + s.ranges[i, hit] * np.cos(angle[hit])
+        py = s.pose[i, 1] + s.ranges[i, hit] * np.sin(angle[hit])
+        for j in range(m):
+            if s.disc_active[i, j] and len(px):
+                near = np.hypot(px - s.disc_pos[i, j, 0], py - s.disc_pos[i, j, 1]).min()
+                if near < s.disc_radius[i, j] + 0.03:
+                    core._last_hit[i, j] = s.steps[i]
+    tb.disc_pos, tb.disc_vel, tb.disc_radius = s.disc_pos.copy(), s.disc_vel.copy(), s.disc_radius
+    tb.disc_active = s.disc_active & ((s.steps[:, None] - core._last_hit) <= memory)
+
+
+def _replaced(variant: str):
+    def track(self, rows, new_episode=False):
+        _track(self, rows, new_episode)
+        if self.trackers is None or variant == "tracker":
+            return
+        if variant.startswith("true-"):
+            part = variant.removeprefix("true-")
+            _snap(self, rows, part in ("position", "state"), part in ("velocity", "state"))
+        else:
+            _visible(self, rows, new_episode, 0 if variant == "visible-now" else 10)
+
+    return track
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--model", default="models/env2-dynamic/ppo-sca-lookahead-tracker")
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    policy = load_checked_policy(args.model)
+    scenario = policy.scenario
+    seeds = range(args.seed, args.seed + args.episodes)
+    rows = []
+    for variant in VARIANTS:
+        core_module.NavCore._track = _replaced(variant)
+        options = dict(policy.env_options())
+        if variant == "truth":
+            options["obstacle_source"] = "truth"
+        batch = run_seeded_episodes(scenario, policy.act_batch, seeds, 256, **options)
+        row = {"variant": variant, "success": float(np.mean(batch.outcome == SUCCESS))}
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    core_module.NavCore._track = _track
+    print(json.dumps({"model": args.model, "episodes": args.episodes, "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
