@@ -1,6 +1,6 @@
 scenario: env2-dynamic
 algo: ppo-sca
-total_steps: 1500000
+total_steps: 2000000
 seed: 0
 num_envs: 32
 env:
@@ -25,6 +25,9 @@ env:
   lookahead_switch: true
   lookahead_turnback: true
   lookahead_reflect: true
+  lookahead_scan: false
+  goal_scale: null
+  layout_episodes: 10
   lidar_scale: linear
   reward: default
   reward_options:
@@ -60,7 +63,7 @@ aux_feature_grad: 1.0
 aux_to_policy: true
 aux_logvar_min: -10.0
 aux_logvar_max: 5.0
-init_model: models/env2-dynamic/ppo-sca-lookahead/model.pt
+init_model: models/env2-dynamic/ppo-sca-lookahead-tracker/model.pt
 actor_frozen_steps: 0
 eval_every: 500000
 eval_episodes: 100
