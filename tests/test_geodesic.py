@@ -178,28 +178,20 @@ def test_path_hint_points_along_the_shortest_path():
 
 def test_a_march_stopped_early_keeps_the_values_of_the_whole_march():
     # Fast marching freezes cells in order of distance, so a march stopped at ``within`` holds,
-    # in every cell it reached, the whole march's value, bitwise; L* (optimal_length, which
-    # marches about 1.6 times the straight distance first) is the whole march's L*, bitwise,
-    # also where the short march does not reach the start (round the wall).
-    from deconav.envs.layouts import optimal_length
-
+    # in every cell it reached, the whole march's value, bitwise (the workers' routes rely on
+    # it: sim/crowd.py).
     field = GeodesicField(room_with_wall(), clearance=0.2)
     rng = np.random.default_rng(4)
-    short = tested = 0
+    tested = 0
     for _ in range(40):
-        (gx, gy), (sx, sy) = rng.uniform(-1.7, 1.7, (2, 2))
+        gx, gy = rng.uniform(-1.7, 1.7, 2)
         cell = int((gy - field.origin[1]) / field.res), int((gx - field.origin[0]) / field.res)
         if field.blocked[cell]:
             continue  # a goal inside an inflated obstacle
         whole = field.compute(gx, gy)
-        if not np.isfinite(field.lookup(whole, np.array([sx]), np.array([sy]))[0]):
-            continue  # a start inside an inflated obstacle, cut off
         part = field.compute(gx, gy, within=1.0)
         reached = np.isfinite(part)
         assert reached.any() and not reached.all()
         np.testing.assert_array_equal(part[reached], whole[reached])
-        along = field.lookup(whole, np.array([sx]), np.array([sy]))[0]
-        assert optimal_length(field, (sx, sy), (gx, gy), 0.1) == max(float(along) - 0.1, 1e-6)
-        short += 1.6 * math.dist((sx, sy), (gx, gy)) + 1.0 < along  # the whole march taken
         tested += 1
-    assert tested >= 20 and short >= 1
+    assert tested >= 20

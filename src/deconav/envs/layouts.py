@@ -17,7 +17,6 @@ import concurrent.futures as cf
 import contextlib
 import dataclasses
 import hashlib
-import math
 import multiprocessing
 import os
 import pickle
@@ -41,18 +40,9 @@ from deconav.sim.world import WorldSpec
 def optimal_length(field: GeodesicField, start, goal, tolerance: float) -> float:
     """L* of one episode: the geodesic distance on ``field`` (the true map at its own
     resolution, obstacles inflated by the collision radius) from ``start`` to ``goal``, less
-    the goal's ``tolerance`` (:func:`~deconav.envs.episodes.optimal_lengths`).
-
-    The march goes about 1.6 times the straight distance first (most paths are shorter): where
-    it reached the four cells round ``start``, they hold their values of the whole march
-    (:meth:`GeodesicField.compute`), so L* is the same, bitwise; else the whole march."""
-    gx, gy = float(goal[0]), float(goal[1])
-    sx, sy = np.array([float(start[0])]), np.array([float(start[1])])
-    along = np.inf
-    for within in (1.6 * math.hypot(sx[0] - gx, sy[0] - gy) + 1.0, 0.0):
-        along = field.lookup(field.compute(gx, gy, within), sx, sy)[0]
-        if np.isfinite(along):
-            break
+    the goal's ``tolerance`` (:func:`~deconav.envs.episodes.optimal_lengths`)."""
+    d = field.compute(float(goal[0]), float(goal[1]))
+    along = field.lookup(d, np.array([float(start[0])]), np.array([float(start[1])]))[0]
     return max(float(along) - tolerance, 1e-6)
 
 
