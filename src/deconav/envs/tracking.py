@@ -319,10 +319,10 @@ def kalman_predict(x, P, dt, accel_var):
 def kalman_update(x, P, misses, hits, z, rows, cols, cov, pose, radius, range_max,
                   max_misses, velocity_var):  # fmt: skip
     """Tracks ``rows`` corrected by the position measurements ``z[cols]`` (covariances
-    ``cov[cols]``), one new track per
-    unassigned measurement (velocity 0 of variance ``velocity_var``), and the tracks unseen for more
-    than ``max_misses`` updates or predicted beyond the lidar's range dropped. Returns the new
-    ``(x, P, misses, hits)``: the surviving tracks in order, then the new ones."""
+    ``cov[cols]``), one new track per unassigned measurement (velocity 0 of variance
+    ``velocity_var``), and the tracks unseen for more than ``max_misses`` updates or predicted
+    beyond the lidar's range dropped. Returns the new ``(x, P, misses, hits)``: the surviving
+    tracks in order, then the new ones."""
     m, nz = x.shape[0], z.shape[0]
     seen = np.zeros(m, dtype=np.bool_)
     used = np.zeros(nz, dtype=np.bool_)
