@@ -40,6 +40,9 @@ def precompile() -> float:
                 np.array([1.0]), np.array([1.0]), np.array([0.0]), np.array([[2.0, 2.0, 0.3]])
             )
             env.close()
+        from deconav.envs.tracking import fit_disc
+
+        fit_disc(np.array([[1.0, 0.0]]), 1.15, 0.0, 0.15)  # called from detect_discs, also alone
     finally:
         set_sim_threads(previous)
     # The compiled tanh of the actor and critic, forward and backward.
