@@ -279,11 +279,19 @@ def _init_worker(
     _WORKER_SCENARIO.update(scenario=scenario, beams=beams, cache=cache, first=first)
 
 
+def _floor_from(
+    cache: FloorCache | None, scenario: Scenario, seed: int, beams: int | None,
+    first: FirstEpisode | None,
+) -> SiteFloor:  # fmt: skip
+    """:func:`prepared_floor`, through ``cache`` where there is one."""
+    if cache is None:
+        return prepared_floor(scenario, seed, beams, first)
+    return cache.get(scenario, seed, beams, first)
+
+
 def _worker_floor(seed: int) -> SiteFloor:
     sc, beams, cache, first = (_WORKER_SCENARIO[k] for k in ("scenario", "beams", "cache", "first"))
-    if cache is None:
-        return prepared_floor(sc, seed, beams, first)
-    return cache.get(sc, seed, beams, first)
+    return _floor_from(cache, sc, seed, beams, first)
 
 
 class TrainingSeeds:
@@ -348,9 +356,7 @@ class FloorStream:
     def get(self, c: int) -> SiteFloor:
         """Floor number ``c``, and the next ``ahead`` put in preparation."""
         if self._pool is None:
-            if self.cache is not None:
-                return self.cache.get(self.scenario, self.seed_of(c), self.beams, self.first)
-            return prepared_floor(self.scenario, self.seed_of(c), self.beams, self.first)
+            return _floor_from(self.cache, self.scenario, self.seed_of(c), self.beams, self.first)
         end = c + self.ahead + 1
         count = self._count()
         for k in range(c, end if count is None else min(end, count)):
