@@ -88,11 +88,21 @@ def run_node(model: str, scenario: str | None = None, backend: str = "auto") -> 
     loop = NavigatorLoop(nav)
     pub = rospy.Publisher(rospy.get_param("~cmd_topic", "/cmd_vel"), Twist, queue_size=1)
 
-    def send(cmd) -> None:
-        if cmd is not None:
+    # The timer and the scan callback run on their own threads; after the final zero at
+    # shutdown nothing else may be sent (rospy closes the topic under a late publish).
+    sending, stopped = threading.Lock(), [False]
+
+    def send(cmd, final: bool = False) -> None:
+        with sending:
+            if cmd is None or stopped[0]:
+                return
+            stopped[0] = final
             t = Twist()
             t.linear.x, t.angular.z = cmd
-            pub.publish(t)
+            try:
+                pub.publish(t)
+            except rospy.ROSException:  # closed by a shutdown that came from elsewhere
+                stopped[0] = True
 
     def on_scan(msg) -> None:
         scan = LaserScan(np.asarray(msg.ranges, dtype=np.float64), msg.angle_min,
@@ -116,7 +126,7 @@ def run_node(model: str, scenario: str | None = None, backend: str = "auto") -> 
     rospy.Subscriber(rospy.get_param("~scan_topic", "/scan"), LaserScanMsg, on_scan,
                      queue_size=1, buff_size=1 << 20)  # fmt: skip
     rospy.Timer(rospy.Duration(1.0 / rate), lambda _: send(loop.on_tick(rospy.Time.now().to_sec())))
-    rospy.on_shutdown(lambda: send((0.0, 0.0)))
+    rospy.on_shutdown(lambda: send((0.0, 0.0), final=True))
     rospy.loginfo(f"deconav: {nav.policy.path} driving at {rate:g} Hz")
     rospy.spin()
     return 0
