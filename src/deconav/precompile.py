@@ -40,9 +40,11 @@ def precompile() -> float:
                 np.array([1.0]), np.array([1.0]), np.array([0.0]), np.array([[2.0, 2.0, 0.3]])
             )
             env.close()
-        from deconav.envs.tracking import fit_disc
+        from deconav.envs.tracking import fit_disc, place_by_free_rays
 
         fit_disc(np.array([[1.0, 0.0]]), 1.15, 0.0, 0.15)  # called from detect_discs, also alone
+        # Called for one-return discs only, which a short run may not meet.
+        place_by_free_rays(np.array([1.0, 0.0]), np.zeros(2), np.array([[3.0, 0.2]]), 0.15, 0.01)
     finally:
         set_sim_threads(previous)
     # The compiled tanh of the actor and critic, forward and backward.

@@ -104,7 +104,7 @@ class Navigator:
         if self.reads_obstacles and tracker:
             from deconav.envs.tracking import LidarTracker
 
-            self.tracker = LidarTracker(self.core.world, self.period)
+            self.tracker = LidarTracker(self.core.world, self.period, sensor=laser_pose[:2])
         self.status = DRIVING
         self.reason = ""
         self.reset()
@@ -208,7 +208,8 @@ class Navigator:
         if self.tracker is None:
             return None
         stamp = scan.stamp if scan.stamp is not None else now
-        return self.tracker.update(self.resampler.points(scan), pose, stamp)
+        points, rays = self.resampler.points(scan), self.resampler.rays(scan)
+        return self.tracker.update(points, pose, stamp, rays)
 
     def _stop(self, status: str, reason: str) -> tuple[float, float]:
         self.status, self.reason = status, reason

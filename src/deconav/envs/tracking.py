@@ -111,6 +111,63 @@ def fit_disc(points, cx, cy, radius, iterations=8):
     return x, y
 
 
+@njit(cache=True)
+def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
+    """The centre of a disc of ``radius`` that one ray, from ``sensor``, hit at ``hit`` (world
+    frame), and its covariance ``(2, 2)``, given the other rays' segments ``sensor -> ends
+    (n, 2)`` that came back farther (or with no return): the disc blocks none of them.
+
+    Why: one return leaves the centre anywhere within a radius to either side of its ray, but a
+    neighbouring ray that passed the disc says on which side it is not. The centre is sampled
+    with the ray's offset ``b`` uniform in ``(-radius, radius)``, ``c = hit + sqrt(r^2 - b^2) u
+    + b n``; the samples whose disc a segment (shortened by ``tolerance``) enters deeper than
+    ``tolerance`` are dropped; mean and covariance of the rest. With none left (a disc larger
+    than ``radius``, or no disc), the unconstrained samples.
+    """
+    ux, uy = hit[0] - sensor[0], hit[1] - sensor[1]
+    d = max(math.hypot(ux, uy), 1e-9)
+    ux, uy = ux / d, uy / d
+    cs = np.empty((samples, 2))
+    keep = np.ones(samples, dtype=np.bool_)
+    for k in range(samples):
+        b = radius * (-1.0 + (2.0 * k + 1.0) / samples)
+        depth = math.sqrt(radius * radius - b * b)
+        cx, cy = hit[0] + depth * ux - b * uy, hit[1] + depth * uy + b * ux
+        cs[k, 0], cs[k, 1] = cx, cy
+        for e in range(ends.shape[0]):
+            ex, ey = ends[e, 0] - sensor[0], ends[e, 1] - sensor[1]
+            length = math.hypot(ex, ey)
+            if length <= tolerance:
+                continue
+            scale = (length - tolerance) / length
+            ex, ey = ex * scale, ey * scale
+            t = ((cx - sensor[0]) * ex + (cy - sensor[1]) * ey) / (ex * ex + ey * ey)
+            t = min(max(t, 0.0), 1.0)
+            if math.hypot(sensor[0] + t * ex - cx, sensor[1] + t * ey - cy) < radius - tolerance:
+                keep[k] = False
+                break
+    if not keep.any():
+        keep[:] = True
+    mine = cs[keep]
+    mean = np.empty(2)
+    mean[0], mean[1] = mine[:, 0].mean(), mine[:, 1].mean()
+    cov = np.zeros((2, 2))
+    for k in range(mine.shape[0]):
+        dx, dy = mine[k, 0] - mean[0], mine[k, 1] - mean[1]
+        cov[0, 0] += dx * dx
+        cov[0, 1] += dx * dy
+        cov[1, 1] += dy * dy
+    cov /= mine.shape[0]
+    cov[1, 0] = cov[0, 1]
+    # A sample stands for a slice of offsets 2r/samples wide: its own spread across the ray.
+    w2 = (2.0 * radius / samples) ** 2 / 12.0
+    cov[0, 0] += w2 * uy * uy
+    cov[0, 1] -= w2 * ux * uy
+    cov[1, 0] -= w2 * ux * uy
+    cov[1, 1] += w2 * ux * ux
+    return mean, cov
+
+
 class LidarTracker:
     """Tracks of moving obstacles from successive scans of one robot.
 
@@ -129,6 +186,7 @@ class LidarTracker:
         accel_std: standard deviation of the obstacles' acceleration (m/s^2).
         velocity_std: standard deviation of a new track's velocity (m/s), which starts at 0.
         confirm: times a track must be seen before it is reported.
+        sensor: the scanner's position in the robot's base frame (m), where the rays start.
     """
 
     def __init__(
@@ -145,6 +203,7 @@ class LidarTracker:
         accel_std: float = 1.0,
         velocity_std: float = 0.3,
         confirm: int = 2,
+        sensor: tuple[float, float] = (0.0, 0.0),
     ):
         sim = BatchSim(world, 1, seed=0)
         self._clear = sim.clear_field
@@ -164,6 +223,7 @@ class LidarTracker:
         self.meas_var = meas_std**2
         self.accel_var = accel_std**2
         self.velocity_var = velocity_std**2
+        self.sensor = np.asarray(sensor, dtype=np.float64)
         self.reset()
 
     def reset(self) -> None:
@@ -189,11 +249,15 @@ class LidarTracker:
         """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
         return self.measure(points, pose)[0]
 
-    def measure(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def measure(
+        self, points: np.ndarray, pose: np.ndarray, rays: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Disc centres ``(c, 2)`` from base-frame returns ``(k, 2)`` at ``pose``, and their
         covariances ``(c, 2, 2)``: ``meas_std`` squared plus the range noise at the disc's range
-        over the cluster's returns, and for a disc seen by one ray the radius's uniform spread
-        across that ray (its centre is anywhere within a radius to either side)."""
+        over the cluster's returns. A disc seen by one ray is anywhere within a radius to either
+        side of it; with ``rays`` (base-frame ends of every valid ray, see :meth:`update`) it is
+        placed where it blocks none of them (:func:`place_by_free_rays`), else the radius's
+        uniform spread across the ray is added to its covariance."""
         pose = np.asarray(pose, dtype=np.float64)
         z, count = detect_discs(
             np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
@@ -205,16 +269,37 @@ class LidarTracker:
         rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
         across = np.c_[-ray[:, 1], ray[:, 0]] / rng[:, None]
         var = self.meas_var + (self.range_noise * rng) ** 2 / count
+        single = np.flatnonzero(count == 1)
         lateral = np.where(count == 1, self.radius**2 / 3.0, 0.0)
+        if rays is not None and len(single):
+            lateral[single] = 0.0
         cov = var[:, None, None] * np.eye(2) + lateral[:, None, None] * (
             across[:, :, None] * across[:, None, :]
         )
+        if rays is not None and len(single):
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            rot = np.array([[c, -s], [s, c]])
+            ends = pose[:2] + np.asarray(rays, dtype=np.float64).reshape(-1, 2) @ rot.T
+            sensor = pose[:2] + rot @ self.sensor
+            for j in single:
+                hit = z[j] - self.radius * ray[j] / rng[j]
+                tol = 0.005 + 3.0 * self.range_noise * rng[j]
+                z[j], extra = place_by_free_rays(hit, sensor, ends, self.radius, tol)
+                cov[j] += extra
         return z, cov
 
     def update(
-        self, points: np.ndarray, pose: np.ndarray, stamp: float | None = None
+        self,
+        points: np.ndarray,
+        pose: np.ndarray,
+        stamp: float | None = None,
+        rays: np.ndarray | None = None,
     ) -> np.ndarray:
         """Fold in one scan's returns ``(k, 2)`` (base frame) taken at ``pose`` (x, y, theta).
+
+        ``rays``: the base-frame end of every valid ray of the scan, ``(n, 2)``: a return at its
+        range, a ray with no return at ``range_max``; each says the space from the scanner
+        (``sensor``) to its end is free. None: the returns only.
 
         Returns the current tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``, world frame.
         """
@@ -226,7 +311,7 @@ class LidarTracker:
         self.last_stamp = stamp
         pose = np.asarray(pose, dtype=np.float64)
         kalman_predict(self.x, self.P, dt, self.accel_var)
-        z, cov = self.measure(points, pose)
+        z, cov = self.measure(points, pose, rays)
         rows, cols = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         if len(self.x) and len(z):
             cost = np.hypot(*(self.x[:, None, :2] - z[None]).transpose(2, 0, 1))
@@ -411,8 +496,10 @@ class TrackerBatch:
             hit = (r >= self.range_min) & (r < self.range_max)
             points = np.empty((int(hit.sum()), 2))
             points[:, 0], points[:, 1] = r[hit] * self._cos[hit], r[hit] * self._sin[hit]
+            rays = np.c_[r * self._cos, r * self._sin][r >= self.range_min]
             pose_i = np.array(pose[i], dtype=np.float64)
-            self._tracks[i] = self.trackers[i].update(points, pose_i, float(steps[i]) * self.dt)
+            stamp = float(steps[i]) * self.dt
+            self._tracks[i] = self.trackers[i].update(points, pose_i, stamp, rays)
         self._report()
 
     def _report(self) -> None:
