@@ -29,7 +29,8 @@ def test_tracks_follow_the_true_discs():
         for t in range(120):
             scan = sim_scan(core, 0, 0.2 * t)
             points = nav.resampler.points(scan)
-            tracks = tracker.update(points, core.sim.pose[0], 0.2 * t)
+            rays = nav.resampler.rays(scan)
+            tracks = tracker.update(points, core.sim.pose[0], 0.2 * t, rays)
             truth = sim_obstacles(core, 0)
             nav.command(scan, sim_odometry(core, 0), core.sim.goal[0], obstacles=truth)
             x, y, th = core.sim.pose[0]
@@ -53,15 +54,16 @@ def test_tracks_follow_the_true_discs():
             if core.step(np.array([nav.action or 0]))["terminated"][0]:
                 break
     assert seen > 200
-    # Measured 2026-12-18 (centres fitted, fit_disc; a one-ray disc's spread across its ray in
-    # the measurement covariance): 0.94 of the hit discs tracked (a new one is reported when
-    # seen twice); position error median 0.3 mm, 90th percentile 0.037 m (discs seen by one
-    # ray); velocity error after 4 hits median 0.6 mm/s, 90th percentile 0.13 m/s (bounces);
-    # 0.3 % of tracks 0.3 m from any disc. Before the fit (returns pushed one radius
-    # along their rays and averaged): 0.036 m and 0.15 m, 0.08 and 0.22 m/s.
+    # Measured 2026-12-18 (centres fitted, fit_disc; a disc seen by one ray placed where the
+    # other rays passed, place_by_free_rays): 0.94 of the hit discs tracked (a new one is
+    # reported when seen twice); position error median 0.3 mm, 90th percentile 0.026 m (discs
+    # seen by one ray); velocity error after 4 hits median 0.6 mm/s, 90th percentile 0.09 m/s
+    # (bounces); no track 0.3 m from every disc. With the returns alone: 0.037 m and 0.13 m/s;
+    # before the fit (returns pushed one radius along their rays and averaged): 0.15 m and
+    # 0.22 m/s.
     assert found / seen >= 0.9
-    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.08
-    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.2
+    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.05
+    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.15
     assert false_tracks <= 0.02 * tracks_seen
 
 
@@ -171,3 +173,90 @@ def test_a_disc_seen_by_one_ray_is_uncertain_across_it():
     np.testing.assert_allclose(cov, [[along, 0.0], [0.0, along + 0.15**2 / 3]], atol=1e-15)
     _, (cov3,) = tracker.measure(_near_side_returns(np.array([2.0, 0.3]), 0.15, 360), pose)
     assert cov3[0, 1] == 0.0 and cov3[0, 0] == cov3[1, 1] < along
+
+
+def _lone_disc_scan(centre, radius: float, beams: int, range_max: float):
+    """A ``beams``-ray scan from the origin of one disc at ``centre`` in free space: its returns
+    (exact ray-circle crossings) and every ray's end (the return, or ``range_max``)."""
+    ends = []
+    for a in np.arange(beams) * (2 * math.pi / beams):
+        u = np.array([math.cos(a), math.sin(a)])
+        t = float(u @ centre)
+        disc = t * t - (float(centre @ centre) - radius**2)
+        ends.append(u * (t - math.sqrt(disc) if disc >= 0.0 and t > 0.0 else range_max))
+    ends = np.array(ends)
+    returns = ends[np.linalg.norm(ends, axis=1) < range_max - 1e-9]
+    return returns, ends
+
+
+def test_a_disc_seen_by_one_ray_is_placed_where_the_other_rays_passed():
+    # 72 rays (5 deg apart), a 0.15 m disc 1.6-3.0 m ahead that exactly one ray hits. Without
+    # the other rays its centre is anywhere within 0.15 m across that ray; the rays on either
+    # side that passed it narrow that down. Truth: the true centre, and a brute-force feasible
+    # set (10,001 offsets, every ray's segment clear of the disc) whose mean the estimate is.
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2, range_noise=0.0, meas_std=0.0)
+    pose = np.array([-1.5, 0.0, 0.0])  # facing down the room's free middle
+    rng = np.random.default_rng(1)
+    r, spread, tested = 0.15, [], 0
+    while tested < 60:
+        d, b = rng.uniform(1.6, 3.0), rng.uniform(-0.2, 0.2)
+        centre = d * np.array([math.cos(b), math.sin(b)])
+        returns, ends = _lone_disc_scan(centre, r, 72, world.lidar.range_max)
+        if len(returns) != 1:
+            continue
+        tested += 1
+        (z,), (cov,) = tracker.measure(returns, pose, rays=ends)
+        hit = returns[0]
+        u = hit / np.linalg.norm(hit)
+        n = np.array([-u[1], u[0]])
+        off = np.linspace(-r, r, 10001)[1:-1]
+        cand = hit + np.sqrt(r * r - off**2)[:, None] * u + off[:, None] * n
+        clear = np.ones(len(cand), dtype=bool)
+        for e in ends:
+            t = np.clip(cand @ e / (e @ e), 0.0, 1.0)
+            clear &= np.hypot(*(t[:, None] * e - cand).T) >= r - 0.005
+        assert clear[np.abs(off - (centre - hit) @ n).argmin()]  # the truth is feasible
+        assert np.hypot(*(z - pose[:2] - cand[clear].mean(0))) < 2 * r / 41  # a sample's width
+        sigma = math.sqrt(n @ cov @ n)
+        np.testing.assert_allclose(sigma, (cand[clear] @ n).std(), atol=2 * r / 41)
+        assert abs((centre - z + pose[:2]) @ n) <= math.sqrt(3.0) * sigma + 2 * r / 41
+        spread.append(sigma)
+    # Measured 2026-12-18: the spread across the ray, median 0.044 m, against r / sqrt(3) =
+    # 0.087 m from the return alone. Its mean is the hit ray itself when both neighbours passed
+    # (a symmetric set); it moves when one did not (next test).
+    assert np.median(spread) < 0.6 * r / math.sqrt(3)
+
+
+def test_a_one_ray_disc_beside_an_occluder_lies_behind_it():
+    # A disc 2.5 m ahead whose left neighbour ray is blocked by something nearer (a return at
+    # 1 m): that ray says nothing about the disc, the right one passed it. The centre lies left
+    # of the hit ray, on the side that nothing cleared, where the true disc is.
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2, range_noise=0.0, meas_std=0.0)
+    pose = np.array([-1.5, 0.0, 0.0])
+    r, step = 0.15, 2 * math.pi / 72
+    centre = 2.5 * np.array([math.cos(0.02), math.sin(0.02)])  # 0.05 m left of ray 0
+    returns, ends = _lone_disc_scan(centre, r, 72, world.lidar.range_max)
+    ends[1] = 1.0 * np.array([math.cos(step), math.sin(step)])  # the occluder's return
+    hits = returns[np.hypot(*returns.T) > 2.0]
+    assert len(hits) == 1 and abs(hits[0][1]) < 1e-12  # ray 0 alone hits the disc
+    (z,), (cov,) = tracker.measure(hits, pose, rays=ends)
+    (z0,), _ = tracker.measure(hits, pose)
+    left = z[1] - pose[1]
+    # Feasible offsets: b in (-(d sin(step) - r), r), here about (-0.07, 0.15): mean about +0.04.
+    assert 0.02 < left < 0.08 and z0[1] - pose[1] == 0.0
+    assert np.hypot(*(z - pose[:2] - centre)) < np.hypot(*(z0 - pose[:2] - centre))
+
+
+def test_with_no_ray_beside_it_a_one_ray_disc_spreads_uniformly_across_the_ray():
+    # Analytic: the ray's offset b uniform in (-r, r) puts the centre sqrt(r^2 - b^2) behind the
+    # return, pi r / 4 on average, and b across the ray, of variance r^2 / 3.
+    from deconav.envs.tracking import place_by_free_rays
+
+    r = 0.15
+    mean, cov = place_by_free_rays(np.array([2.0, 0.0]), np.zeros(2), np.zeros((0, 2)), r, 0.0)
+    np.testing.assert_allclose(mean, [2.0 + math.pi * r / 4, 0.0], atol=1e-3)
+    np.testing.assert_allclose(cov[1, 1], r * r / 3, rtol=1e-3)
+    np.testing.assert_allclose(cov[0, 0], r * r * (2 / 3 - math.pi**2 / 16), rtol=0.05)
+    assert abs(cov[0, 1]) < 1e-12

@@ -71,16 +71,17 @@ def test_tracker_observations_match_the_true_discs_on_a_clear_scene(tmp_path):
     np.testing.assert_array_equal(truth.sim.disc_pos, tracked.sim.disc_pos)
     pos_err, vel_err, look_diff = map(np.asarray, (pos_err, vel_err, look_diff))
     assert np.all(seen_equal) and len(pos_err) > 400
-    assert extra <= 0.15 * len(seen_equal)  # measured: a second track in 39 of 448 frames
-    # Measured 2026-12-18 with the fitted centres (fit_disc): centre error median 1e-7 m, 90th
-    # percentile 1e-3 m (float32 observations; a disc seen by one ray: up to a few cm); velocity
-    # error median 1e-6 m/s, 90th percentile 0.012 m/s; the 20-step lookahead's values equal in
-    # 99.4 % of entries (mean difference 0.0015). Before the fit (returns pushed one radius
+    assert extra <= 0.15 * len(seen_equal)  # measured: a second track in 47 of 448 frames
+    # Measured 2026-12-18 with the fitted centres (fit_disc) and one-ray discs placed where
+    # the other rays passed (place_by_free_rays): centre error median 1e-7 m, 90th percentile
+    # 6e-4 m (float32 observations); velocity error median 1e-6 m/s, 90th percentile 0.007 m/s;
+    # the 20-step lookahead's values equal in 99.9 % of entries (mean difference 0.0001). With
+    # the returns alone: 1e-3 m, 0.012 m/s, 99.4 %. Before the fit (returns pushed one radius
     # along their rays and averaged, which lands beyond the disc): 0.048 and 0.083 m, 0.083 and
     # 0.17 m/s, 95 % equal.
     assert np.median(pos_err) < 0.005 and np.percentile(pos_err, 90) < 0.02
     assert np.median(vel_err) < 0.01 and np.percentile(vel_err, 90) < 0.05
-    assert np.mean(look_diff == 0) > 0.98 and np.mean(look_diff) < 0.005
+    assert np.mean(look_diff == 0) > 0.99 and np.mean(look_diff) < 0.002
     assert np.unique(truth.obs[:, lay["action_lookahead"]]).size > 3  # the lookahead varies
 
 

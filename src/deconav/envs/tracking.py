@@ -14,8 +14,9 @@
   than ``max_misses`` updates (occluded, or gone) or predicted beyond the lidar's range is dropped.
 * Each track is a constant-velocity Kalman filter (state x, y, vx, vy; white-acceleration process
   noise ``accel_std``). A centre's covariance: ``meas_std`` squared plus the range noise over
-  the cluster's returns; for a disc seen by one ray, also the radius's spread across the ray
-  (:meth:`LidarTracker.measure`).
+  the cluster's returns. A disc seen by one ray is anywhere within a radius across it: it is
+  placed where it blocks none of the scan's other rays, and that set's spread is its covariance
+  (:func:`place_by_free_rays`; without the rays, the radius's uniform spread across the ray).
 
 Positions are in the frame of the pose given to :meth:`LidarTracker.update` (the map's).
 
