@@ -113,6 +113,25 @@ def fit_disc(points, cx, cy, radius, iterations=8):
 
 
 @njit(cache=True)
+def seen_through(cx, cy, radius, sensor, ends, tolerance):
+    """Whether a ray's segment ``sensor -> ends[e]`` (shortened by ``tolerance``) enters the disc
+    of ``radius`` at ``(cx, cy)`` deeper than ``tolerance``: that ray would have returned from
+    the disc, so the disc is not there."""
+    for e in range(ends.shape[0]):
+        ex, ey = ends[e, 0] - sensor[0], ends[e, 1] - sensor[1]
+        length = math.hypot(ex, ey)
+        if length <= tolerance:
+            continue
+        scale = (length - tolerance) / length
+        ex, ey = ex * scale, ey * scale
+        t = ((cx - sensor[0]) * ex + (cy - sensor[1]) * ey) / (ex * ex + ey * ey)
+        t = min(max(t, 0.0), 1.0)
+        if math.hypot(sensor[0] + t * ex - cx, sensor[1] + t * ey - cy) < radius - tolerance:
+            return True
+    return False
+
+
+@njit(cache=True)
 def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
     """The centre of a disc of ``radius`` that one ray, from ``sensor``, hit at ``hit`` (world
     frame), and its covariance ``(2, 2)``, given the other rays' segments ``sensor -> ends
@@ -135,18 +154,7 @@ def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
         depth = math.sqrt(radius * radius - b * b)
         cx, cy = hit[0] + depth * ux - b * uy, hit[1] + depth * uy + b * ux
         cs[k, 0], cs[k, 1] = cx, cy
-        for e in range(ends.shape[0]):
-            ex, ey = ends[e, 0] - sensor[0], ends[e, 1] - sensor[1]
-            length = math.hypot(ex, ey)
-            if length <= tolerance:
-                continue
-            scale = (length - tolerance) / length
-            ex, ey = ex * scale, ey * scale
-            t = ((cx - sensor[0]) * ex + (cy - sensor[1]) * ey) / (ex * ex + ey * ey)
-            t = min(max(t, 0.0), 1.0)
-            if math.hypot(sensor[0] + t * ex - cx, sensor[1] + t * ey - cy) < radius - tolerance:
-                keep[k] = False
-                break
+        keep[k] = not seen_through(cx, cy, radius, sensor, ends, tolerance)
     if not keep.any():
         keep[:] = True
     mine = cs[keep]
@@ -278,16 +286,20 @@ class LidarTracker:
             across[:, :, None] * across[:, None, :]
         )
         if rays is not None and len(single):
-            c, s = math.cos(pose[2]), math.sin(pose[2])
-            rot = np.array([[c, -s], [s, c]])
-            ends = pose[:2] + np.asarray(rays, dtype=np.float64).reshape(-1, 2) @ rot.T
-            sensor = pose[:2] + rot @ self.sensor
+            sensor, ends = self._world_rays(pose, rays)
             for j in single:
                 hit = z[j] - self.radius * ray[j] / rng[j]
                 tol = 0.005 + 3.0 * self.range_noise * rng[j]
                 z[j], extra = place_by_free_rays(hit, sensor, ends, self.radius, tol)
                 cov[j] += extra
         return z, cov
+
+    def _world_rays(self, pose: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The scanner's position and the rays' ends ``(n, 2)`` in the world frame."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rot = np.array([[c, -s], [s, c]])
+        ends = pose[:2] + np.asarray(rays, dtype=np.float64).reshape(-1, 2) @ rot.T
+        return pose[:2] + rot @ self.sensor, ends
 
     def update(
         self,
