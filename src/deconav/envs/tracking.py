@@ -113,7 +113,7 @@ def fit_disc(points, cx, cy, radius, iterations=8):
 
 
 @njit(cache=True)
-def seen_through(cx, cy, radius, sensor, ends, tolerance):
+def _seen_through(cx, cy, radius, sensor, ends, tolerance):
     """Whether a ray's segment ``sensor -> ends[e]`` (shortened by ``tolerance``) enters the disc
     of ``radius`` at ``(cx, cy)`` deeper than ``tolerance``: that ray would have returned from
     the disc, so the disc is not there."""
@@ -154,7 +154,7 @@ def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
         depth = math.sqrt(radius * radius - b * b)
         cx, cy = hit[0] + depth * ux - b * uy, hit[1] + depth * uy + b * ux
         cs[k, 0], cs[k, 1] = cx, cy
-        keep[k] = not seen_through(cx, cy, radius, sensor, ends, tolerance)
+        keep[k] = not _seen_through(cx, cy, radius, sensor, ends, tolerance)
     if not keep.any():
         keep[:] = True
     mine = cs[keep]
