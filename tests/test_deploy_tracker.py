@@ -54,16 +54,16 @@ def test_tracks_follow_the_true_discs():
             if core.step(np.array([nav.action or 0]))["terminated"][0]:
                 break
     assert seen > 200
-    # Measured 2026-12-18 (centres fitted, fit_disc; a disc seen by one ray placed where the
-    # other rays passed, place_by_free_rays): 0.94 of the hit discs tracked (a new one is
-    # reported when seen twice); position error median 0.3 mm, 90th percentile 0.026 m (discs
-    # seen by one ray); velocity error after 4 hits median 0.6 mm/s, 90th percentile 0.09 m/s
-    # (bounces); no track 0.3 m from every disc. With the returns alone: 0.037 m and 0.13 m/s;
-    # before the fit (returns pushed one radius along their rays and averaged): 0.15 m and
-    # 0.22 m/s.
+    # Measured 2026-12-18 (centres fitted, fit_disc; two discs in one cluster split; a disc
+    # seen by one ray placed where the other rays passed): 0.94 of the hit discs tracked (a new
+    # one is reported when seen twice); position error median 0.06 mm, 90th percentile 0.019 m
+    # (discs seen by one ray); velocity error after 4 hits median 0.2 mm/s, 90th percentile
+    # 0.055 m/s; no track 0.3 m from every disc. Fitted, unsplit, the returns alone: 0.037 m
+    # and 0.13 m/s; before the fit (returns pushed one radius along their rays and averaged):
+    # 0.15 m and 0.22 m/s.
     assert found / seen >= 0.9
-    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.05
-    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.15
+    assert np.median(pos_err) < 0.01 and np.percentile(pos_err, 90) < 0.04
+    assert np.median(vel_err) < 0.03 and np.percentile(vel_err, 90) < 0.1
     assert false_tracks <= 0.02 * tracks_seen
 
 
@@ -260,3 +260,44 @@ def test_with_no_ray_beside_it_a_one_ray_disc_spreads_uniformly_across_the_ray()
     np.testing.assert_allclose(cov[1, 1], r * r / 3, rtol=1e-3)
     np.testing.assert_allclose(cov[0, 0], r * r * (2 / 3 - math.pi**2 / 16), rtol=0.05)
     assert abs(cov[0, 1]) < 1e-12
+
+
+def _returns_of_discs(centres, radius: float, beams: int) -> np.ndarray:
+    """Each ray's first crossing of any of the discs ``centres (m, 2)`` (base frame, exact)."""
+    out = []
+    for a in np.arange(beams) * (2 * math.pi / beams):
+        u = np.array([math.cos(a), math.sin(a)])
+        best = math.inf
+        for c in centres:
+            t = float(u @ c)
+            disc = t * t - (float(c @ c) - radius**2)
+            if disc >= 0.0 and t - math.sqrt(disc) > 0.0:
+                best = min(best, t - math.sqrt(disc))
+        if best < math.inf:
+            out.append(u * best)
+    return np.array(out).reshape(-1, 2)
+
+
+def test_two_discs_whose_returns_touch_are_two_centres():
+    # Two 0.15 m discs side by side, 0.02-0.2 m apart, 0.8-1.8 m ahead (clear of the blocks):
+    # their returns form one cluster (gaps under 0.25 m), and no single circle of the radius
+    # fits it. Split in bearing order, each run is one disc's arc: both centres exact from 360
+    # rays, and within a few cm from 72 (a side seen by one or two rays). Measured 2026-12-18:
+    # worst 2e-15 m and 0.084 m.
+    world = load_scenario("env1-dynamic").world
+    tracker = LidarTracker(world, 0.2, range_noise=0.0)
+    pose = np.array([-1.5, 0.0, 0.0])
+    rng = np.random.default_rng(2)
+    worst = {360: 0.0, 72: 0.0}
+    for _ in range(40):
+        d, gap, b = rng.uniform(0.8, 1.8), rng.uniform(0.02, 0.2), rng.uniform(-0.15, 0.15)
+        a = d * np.array([math.cos(b), math.sin(b)])
+        side = np.array([-math.sin(b), math.cos(b)]) * (0.3 + gap)
+        centres = np.array([a, a + side])
+        for beams in (360, 72):
+            points = _returns_of_discs(centres, 0.15, beams)
+            z = tracker.detect(points, pose) - pose[:2]
+            assert len(z) == 2, (beams, d, gap)
+            err = np.hypot(*(z[:, None] - centres[None]).transpose(2, 0, 1)).min(axis=1)
+            worst[beams] = max(worst[beams], float(err.max()))
+    assert worst[360] < 1e-6 and worst[72] < 0.1

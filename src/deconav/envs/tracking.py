@@ -8,7 +8,9 @@
   four standard deviations of the scanner's range noise (``range_noise`` times the range).
 * Returns closer than ``cluster_gap`` to each other form one cluster (single linkage).
 * A cluster's centre: the least-squares circle of the disc radius through its returns
-  (:func:`fit_disc`), from the mean of the returns pushed ``radius`` along their rays.
+  (:func:`fit_disc`), from the mean of the returns pushed ``radius`` along their rays. A cluster
+  that no such circle fits (RMS misfit above ``split_rms``) is two discs side by side if its
+  returns, split in bearing order into two runs, fit one circle each.
 * Clusters are assigned to the tracks' predictions by the Hungarian method on distance, within
   ``gate``; an unassigned cluster starts a track (velocity 0, uncertain); a track unseen for more
   than ``max_misses`` updates (occluded, or gone) or predicted beyond the lidar's range is dropped.
@@ -196,6 +198,8 @@ class LidarTracker:
         velocity_std: standard deviation of a new track's velocity (m/s), which starts at 0.
         confirm: times a track must be seen before it is reported.
         sensor: the scanner's position in the robot's base frame (m), where the rays start.
+        split_rms: a cluster whose returns miss the fitted circle by more than this (RMS, m,
+            plus two standard deviations of the range noise) is two discs if a split fits.
     """
 
     def __init__(
@@ -213,6 +217,7 @@ class LidarTracker:
         velocity_std: float = 0.3,
         confirm: int = 2,
         sensor: tuple[float, float] = (0.0, 0.0),
+        split_rms: float = 0.015,
     ):
         sim = BatchSim(world, 1, seed=0)
         self._clear = sim.clear_field
@@ -233,6 +238,7 @@ class LidarTracker:
         self.accel_var = accel_std**2
         self.velocity_var = velocity_std**2
         self.sensor = np.asarray(sensor, dtype=np.float64)
+        self.split_rms = split_rms
         self.reset()
 
     def reset(self) -> None:
@@ -272,7 +278,7 @@ class LidarTracker:
             np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
             pose, self._clear, self._origin[0], self._origin[1],
             self._inv_res, self.static_tolerance, 4.0 * self.range_noise, self.radius,
-            self.cluster_gap,
+            self.cluster_gap, self.split_rms,
         )  # fmt: skip
         ray = z - pose[:2]
         rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
@@ -355,11 +361,13 @@ class LidarTracker:
 
 
 @njit(cache=True)
-def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap):
+def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap,
+                 split_rms):  # fmt: skip
     """Disc centres ``(c, 2)`` in the world from base-frame returns ``points (k, 2)`` at
     ``pose``, and the returns of each ``(c,)``: the returns whose static-map clearance exceeds
     ``tolerance + noise4 * range``, clustered (:func:`_cluster_labels`), each cluster's centre
-    fitted (:func:`fit_disc`)."""
+    fitted (:func:`fit_disc`), or two if it is two discs (:func:`_split_cluster`, misfit limit
+    ``split_rms`` plus two standard deviations of the range noise)."""
     k = points.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     world = np.empty((k, 2))
@@ -378,16 +386,62 @@ def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius
         behind[n, 1] = wy + radius * (wy - pose[1]) / d
         n += 1
     label, count = _cluster_labels(world[:n], gap)
-    out = np.zeros((count, 2))
-    size = np.zeros(count)
-    for a in range(n):
-        out[label[a], 0] += behind[a, 0]
-        out[label[a], 1] += behind[a, 1]
-        size[label[a]] += 1.0
+    out = np.zeros((2 * count, 2))
+    size = np.zeros(2 * count)
+    m = 0
     for j in range(count):
-        mine = world[:n][label == j]
-        out[j, 0], out[j, 1] = fit_disc(mine, out[j, 0] / size[j], out[j, 1] / size[j], radius)
-    return out, size
+        mine = label[:n] == j
+        pts, pushed = world[:n][mine], behind[:n][mine]
+        d = math.hypot(pts[0, 0] - pose[0], pts[0, 1] - pose[1])
+        found = _split_cluster(pts, pushed, pose, radius, split_rms + 0.5 * noise4 * d)
+        for q in range(found.shape[0]):
+            out[m, 0], out[m, 1], size[m] = found[q, 0], found[q, 1], found[q, 2]
+            m += 1
+    return out[:m].copy(), size[:m].copy()
+
+
+@njit(cache=True)
+def _fit_rms(pts, pushed, radius):
+    """The fitted centre of returns ``pts`` (from the mean of ``pushed``) and the RMS of their
+    distances' misfit to the radius."""
+    cx, cy = fit_disc(pts, pushed[:, 0].mean(), pushed[:, 1].mean(), radius)
+    sse = 0.0
+    for i in range(pts.shape[0]):
+        e = math.hypot(pts[i, 0] - cx, pts[i, 1] - cy) - radius
+        sse += e * e
+    return cx, cy, math.sqrt(sse / pts.shape[0])
+
+
+@njit(cache=True)
+def _split_cluster(pts, pushed, pose, radius, rms_limit):
+    """The discs ``(d, 3)`` (centre, returns) of one cluster: one, or two when no circle of the
+    radius fits its returns (RMS misfit above ``rms_limit``) and a split of the returns in
+    bearing order into two runs fits each run within it (two discs whose returns touch)."""
+    cx, cy, rms = _fit_rms(pts, pushed, radius)
+    k = pts.shape[0]
+    one = np.array([[cx, cy, float(k)]])
+    if rms <= rms_limit or k < 2:
+        return one
+    base = math.atan2(pts[0, 1] - pose[1], pts[0, 0] - pose[0])
+    bearing = np.empty(k)
+    for i in range(k):
+        b = math.atan2(pts[i, 1] - pose[1], pts[i, 0] - pose[0]) - base
+        bearing[i] = (b + math.pi) % (2.0 * math.pi) - math.pi
+    order = np.argsort(bearing)
+    pts, pushed = pts[order], pushed[order]
+    best, best_cut = np.inf, -1
+    for cut in range(1, k):
+        _, _, ra = _fit_rms(pts[:cut], pushed[:cut], radius)
+        _, _, rb = _fit_rms(pts[cut:], pushed[cut:], radius)
+        if ra <= rms_limit and rb <= rms_limit:
+            worst = max(ra, rb)
+            if worst < best:
+                best, best_cut = worst, cut
+    if best_cut < 0:
+        return one
+    ax, ay, _ = _fit_rms(pts[:best_cut], pushed[:best_cut], radius)
+    bx, by, _ = _fit_rms(pts[best_cut:], pushed[best_cut:], radius)
+    return np.array([[ax, ay, float(best_cut)], [bx, by, float(k - best_cut)]])
 
 
 @njit(cache=True)
