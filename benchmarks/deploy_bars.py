@@ -92,8 +92,9 @@ def tracker(args) -> list[dict]:
 
 
 def latency(args) -> list[dict]:
-    """Median time of one command (resample + observe + policy), torch vs onnxruntime, one
-    thread, on recorded messages, the two alternated in rounds (the host is shared)."""
+    """Median time of one command (resample + observe + policy; + the lidar tracker for a model
+    trained on its output), torch vs onnxruntime, one thread, on recorded messages, the two
+    alternated in rounds (the host is shared)."""
     from deconav.deploy.export import export_onnx
     from deconav.deploy.navigator import Navigator
     from deconav.envs.core import NavCore
@@ -102,7 +103,11 @@ def latency(args) -> list[dict]:
     for model in (
         _models(args, ("static", "dynamic"))
         if args.model
-        else [MODELS / "env1-static/ppo-sca", MODELS / "env2-dynamic/ppo-sca-lookahead"]
+        else [
+            MODELS / "env1-static/ppo-sca",
+            MODELS / "env2-dynamic/ppo-sca-lookahead",
+            MODELS / "env2-dynamic/ppo-sca-lookahead-tracker",
+        ]
     ):
         with tempfile.TemporaryDirectory() as tmp:
             onnx = Path(tmp) / "policy.onnx"
@@ -112,6 +117,9 @@ def latency(args) -> list[dict]:
                 "torch": [Navigator(str(model)) for _ in range(envs)],
                 "onnx": [Navigator(str(onnx)) for _ in range(envs)],
             }
+            # A model trained on the tracker's output runs its own tracker on the scan, as on
+            # a robot; the others are given the discs' true states.
+            own_tracker = navs["torch"][0].core.config.obstacle_source == "tracker"
             opts = navs["torch"][0].policy.env_options()
             core = NavCore(navs["torch"][0].policy.scenario, envs, seed=0, **opts)
             core.reset()
@@ -126,10 +134,12 @@ def latency(args) -> list[dict]:
             times = {k: [] for k in navs}
             for _ in range(args.rounds):
                 for name, robots in navs.items():
+                    for nav in robots:  # the tracks start again with the recorded scans
+                        nav.reset()
                     t = []
                     for i, scan, odom, goal, obs in msgs:
                         t0 = time.perf_counter()
-                        robots[i].command(scan, odom, goal, obstacles=obs)
+                        robots[i].command(scan, odom, goal, obstacles=None if own_tracker else obs)
                         t.append(time.perf_counter() - t0)
                     times[name].append(statistics.median(t) * 1e3)
             row = {"model": str(model.relative_to(MODELS.parent))}

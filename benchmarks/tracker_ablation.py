@@ -1,7 +1,7 @@
 """What a tracker model loses to the lidar tracker, part by part (docs/deploy.md, "Why the fit").
 
     python benchmarks/tracker_ablation.py [--model models/env2-dynamic/ppo-sca-lookahead-tracker]
-                                          [--episodes 200] [--seed 0]
+                                          [--episodes 200] [--seed 0] [--errors]
 
 ``deconav eval`` of one model trained on the tracker (``obstacle_source: tracker``), its
 scenario, the same seeds, with the tracker's output replaced after every scan by:
@@ -13,7 +13,10 @@ scenario, the same seeds, with the tracker's output replaced after every scan by
   (or hit within the last 10 scans), nothing else: a perfect tracker that keeps what it saw;
 * ``truth``: the true discs within range, occlusion ignored (``obstacle_source: truth``).
 
-One JSON line per variant, then one for all. A diagnosis, not a feature: it swaps the arrays
+One JSON line per variant, then one for all, with the tracker's errors: for every true disc
+within 1.5 m of its robot at every step, the nearest track's position and velocity error (90th
+percentiles), by the rays that hit the disc (0: hidden or between rays, a track coasting);
+``--errors``: those alone. A diagnosis, not a feature: it swaps the arrays
 of ``NavCore.trackers`` (:class:`~deconav.envs.tracking.TrackerBatch`) after each update.
 """
 
@@ -74,10 +77,54 @@ def _visible(core, rows, new_episode: bool, memory: int) -> None:
     tb.disc_active = s.disc_active & ((s.steps[:, None] - core._last_hit) <= memory)
 
 
-def _replaced(variant: str):
+def _rays_on(s, i: int, j: int, r_max: float) -> int:
+    """How many of environment ``i``'s rays return from its disc ``j``."""
+    beams = s.ranges.shape[1]
+    angle = s.pose[i, 2] + np.arange(beams) * (2 * math.pi / beams)
+    r = s.ranges[i].astype(np.float64)
+    px, py = s.pose[i, 0] + r * np.cos(angle), s.pose[i, 1] + r * np.sin(angle)
+    on = np.hypot(px - s.disc_pos[i, j, 0], py - s.disc_pos[i, j, 1]) < s.disc_radius[i, j] + 0.02
+    return int(np.sum(on & (r < r_max)))
+
+
+def _errors(core, rows, out: list) -> None:
+    """Per true disc within 1.5 m of its robot: the rays on it, and the position and velocity
+    error of the nearest track within 0.3 m (NaN: no track)."""
+    tb, s, r_max = core.trackers, core.sim, core.world.lidar.range_max
+    for i in rows:
+        for j in np.flatnonzero(s.disc_active[i]):
+            if np.hypot(*(s.disc_pos[i, j] - s.pose[i, :2])) - s.disc_radius[i, j] > 1.5:
+                continue
+            d = np.hypot(*(tb.disc_pos[i] - s.disc_pos[i, j]).T)
+            d[~tb.disc_active[i]] = np.inf
+            q = int(d.argmin()) if len(d) else -1
+            pos = vel = math.nan
+            if q >= 0 and d[q] < 0.3:
+                pos, vel = d[q], float(np.hypot(*(tb.disc_vel[i, q] - s.disc_vel[i, j])))
+            out.append((_rays_on(s, i, j, r_max), pos, vel))
+
+
+def _error_summary(samples: list) -> dict:
+    a = np.array(samples, dtype=np.float64).reshape(-1, 3)
+    out = {"samples": len(a), "untracked": round(float(np.mean(np.isnan(a[:, 1]))), 3)}
+    for name, keep in (("all", a[:, 0] >= 0), ("0 rays", a[:, 0] == 0),
+                       ("1 ray", a[:, 0] == 1), ("2+ rays", a[:, 0] >= 2)):  # fmt: skip
+        t = a[keep & ~np.isnan(a[:, 1])]
+        if len(t):
+            out[name] = {"share": round(len(t) / len(a), 3),
+                         "pos_p90_m": round(float(np.percentile(t[:, 1], 90)), 3),
+                         "vel_p90_mps": round(float(np.percentile(t[:, 2], 90)), 3)}  # fmt: skip
+    return out
+
+
+def _replaced(variant: str, errors: list | None = None):
     def track(self, rows, new_episode=False):
         _track(self, rows, new_episode)
-        if self.trackers is None or variant == "tracker":
+        if self.trackers is None:
+            return
+        if variant == "tracker":
+            if errors is not None:
+                _errors(self, rows, errors)
             return
         if variant.startswith("true-"):
             part = variant.removeprefix("true-")
@@ -93,13 +140,14 @@ def main() -> None:
     p.add_argument("--model", default="models/env2-dynamic/ppo-sca-lookahead-tracker")
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--errors", action="store_true", help="the tracker's errors only")
     args = p.parse_args()
     policy = load_checked_policy(args.model)
     scenario = policy.scenario
     seeds = range(args.seed, args.seed + args.episodes)
-    rows = []
-    for variant in VARIANTS:
-        core_module.NavCore._track = _replaced(variant)
+    rows, errors = [], []
+    for variant in ("tracker",) if args.errors else VARIANTS:
+        core_module.NavCore._track = _replaced(variant, errors)
         options = dict(policy.env_options())
         if variant == "truth":
             options["obstacle_source"] = "truth"
@@ -108,7 +156,9 @@ def main() -> None:
         print(json.dumps(row), flush=True)
         rows.append(row)
     core_module.NavCore._track = _track
-    print(json.dumps({"model": args.model, "episodes": args.episodes, "rows": rows}))
+    summary = {"model": args.model, "episodes": args.episodes, "rows": rows}
+    summary["errors"] = _error_summary(errors)
+    print(json.dumps(summary))
 
 
 if __name__ == "__main__":
