@@ -121,5 +121,6 @@ def test_the_tracker_trained_lookahead_policies_do_what_their_record_says(scenar
     tracker or to the observation they were trained on."""
     d = MODELS / scenario / "ppo-sca-lookahead-tracker"
     recorded = json.loads((d / "eval.json").read_text())["success_rate"]
+    assert recorded >= {"env1-dynamic": 0.9, "env2-dynamic": 0.85}[scenario]  # issue 24's bars
     ev = evaluate(scenario, str(d), episodes=200, seed=0)
     assert ev.summary()["success_rate"] >= recorded - 0.08
