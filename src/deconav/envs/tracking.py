@@ -136,8 +136,8 @@ def _seen_through(cx, cy, radius, sensor, ends, tolerance):
 @njit(cache=True)
 def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
     """The centre of a disc of ``radius`` that one ray, from ``sensor``, hit at ``hit`` (world
-    frame), and its covariance ``(2, 2)``, given the other rays' segments ``sensor -> ends
-    (n, 2)`` that came back farther (or with no return): the disc blocks none of them.
+    frame), and its covariance ``(2, 2)``, given the scan's rays as segments ``sensor -> ends
+    (n, 2)`` (each free up to its return, or to the range if none): the disc blocks none.
 
     Why: one return leaves the centre anywhere within a radius to either side of its ray, but a
     neighbouring ray that passed the disc says on which side it is not. The centre is sampled
