@@ -208,8 +208,7 @@ class Navigator:
         if self.tracker is None:
             return None
         stamp = scan.stamp if scan.stamp is not None else now
-        points, rays = self.resampler.points(scan), self.resampler.rays(scan)
-        return self.tracker.update(points, pose, stamp, rays)
+        return self.tracker.update(self.resampler.points(scan), pose, stamp)
 
     def _stop(self, status: str, reason: str) -> tuple[float, float]:
         self.status, self.reason = status, reason

@@ -170,15 +170,3 @@ class ScanResampler:
         hit = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
         x, y = self._point(self._angles[hit], r[hit])
         return np.c_[x, y]
-
-    def rays(self, scan: LaserScan) -> np.ndarray:
-        """The end of every valid ray as ``(n, 2)`` base-frame points: a return at its range, a
-        ray with no return (inf, or beyond ``range_max``) at ``range_max``; the space from the
-        scanner to each end is free (the lidar tracker's placement of one-ray discs). NaN, 0
-        and readings below ``range_min`` say nothing and are left out."""
-        r = np.asarray(scan.ranges, dtype=np.float64).reshape(-1)
-        self._prepare(r.size, float(scan.angle_min), float(scan.angle_increment))
-        hi = float(scan.range_max)
-        valid = (r == math.inf) | (np.isfinite(r) & (r >= scan.range_min))
-        x, y = self._point(self._angles[valid], np.minimum(r[valid], hi))
-        return np.c_[x, y]

@@ -17,8 +17,9 @@
 * Each track is a constant-velocity Kalman filter (state x, y, vx, vy; white-acceleration process
   noise ``accel_std``). A centre's covariance: ``meas_std`` squared plus the range noise over
   the cluster's returns. A disc seen by one ray is anywhere within a radius across it: it is
-  placed where it blocks none of the scan's other rays, and that set's spread is its covariance
-  (:func:`place_by_free_rays`; without the rays, the radius's uniform spread across the ray).
+  placed where it blocks none of the scan's other returns' rays (each ray is free up to its
+  return), and that set's spread is its covariance (:func:`place_by_free_rays`). Rays with no
+  return say nothing: on a robot that may be a dropout (a dark coat, a glint).
 
 Positions are in the frame of the pose given to :meth:`LidarTracker.update` (the map's).
 
@@ -136,8 +137,8 @@ def _seen_through(cx, cy, radius, sensor, ends, tolerance):
 @njit(cache=True)
 def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
     """The centre of a disc of ``radius`` that one ray, from ``sensor``, hit at ``hit`` (world
-    frame), and its covariance ``(2, 2)``, given the scan's rays as segments ``sensor -> ends
-    (n, 2)`` (each free up to its return, or to the range if none): the disc blocks none.
+    frame), and its covariance ``(2, 2)``, given the scan's returns ``ends (n, 2)``: each ray's
+    segment ``sensor -> end`` is free, so the disc blocks none of them.
 
     Why: one return leaves the centre anywhere within a radius to either side of its ray, but a
     neighbouring ray that passed the disc says on which side it is not. The centre is sampled
@@ -264,35 +265,28 @@ class LidarTracker:
         """Disc centres ``(c, 2)`` in the world from base-frame returns ``(k, 2)`` at ``pose``."""
         return self.measure(points, pose)[0]
 
-    def measure(
-        self, points: np.ndarray, pose: np.ndarray, rays: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def measure(self, points: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Disc centres ``(c, 2)`` from base-frame returns ``(k, 2)`` at ``pose``, and their
         covariances ``(c, 2, 2)``: ``meas_std`` squared plus the range noise at the disc's range
         over the cluster's returns. A disc seen by one ray is anywhere within a radius to either
-        side of it; with ``rays`` (base-frame ends of every valid ray, see :meth:`update`) it is
-        placed where it blocks none of them (:func:`place_by_free_rays`), else the radius's
-        uniform spread across the ray is added to its covariance."""
+        side of it: it is placed where it blocks none of the other returns' rays
+        (:func:`place_by_free_rays`), and that spread is added to its covariance."""
         pose = np.asarray(pose, dtype=np.float64)
+        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         z, count = detect_discs(
-            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
-            pose, self._clear, self._origin[0], self._origin[1],
+            points, pose, self._clear, self._origin[0], self._origin[1],
             self._inv_res, self.static_tolerance, 4.0 * self.range_noise, self.radius,
             self.cluster_gap, self.split_rms,
         )  # fmt: skip
         ray = z - pose[:2]
         rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
-        across = np.c_[-ray[:, 1], ray[:, 0]] / rng[:, None]
         var = self.meas_var + (self.range_noise * rng) ** 2 / count
+        cov = var[:, None, None] * np.eye(2)
         single = np.flatnonzero(count == 1)
-        lateral = np.where(count == 1, self.radius**2 / 3.0, 0.0)
-        if rays is not None and len(single):
-            lateral[single] = 0.0
-        cov = var[:, None, None] * np.eye(2) + lateral[:, None, None] * (
-            across[:, :, None] * across[:, None, :]
-        )
-        if rays is not None and len(single):
-            sensor, ends = self._world_rays(pose, rays)
+        if len(single):
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            rot = np.array([[c, -s], [s, c]])
+            sensor, ends = pose[:2] + rot @ self.sensor, pose[:2] + points @ rot.T
             for j in single:
                 hit = z[j] - self.radius * ray[j] / rng[j]
                 tol = 0.005 + 3.0 * self.range_noise * rng[j]
@@ -300,25 +294,10 @@ class LidarTracker:
                 cov[j] += extra
         return z, cov
 
-    def _world_rays(self, pose: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The scanner's position and the rays' ends ``(n, 2)`` in the world frame."""
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        rot = np.array([[c, -s], [s, c]])
-        ends = pose[:2] + np.asarray(rays, dtype=np.float64).reshape(-1, 2) @ rot.T
-        return pose[:2] + rot @ self.sensor, ends
-
     def update(
-        self,
-        points: np.ndarray,
-        pose: np.ndarray,
-        stamp: float | None = None,
-        rays: np.ndarray | None = None,
+        self, points: np.ndarray, pose: np.ndarray, stamp: float | None = None
     ) -> np.ndarray:
         """Fold in one scan's returns ``(k, 2)`` (base frame) taken at ``pose`` (x, y, theta).
-
-        ``rays``: the base-frame end of every valid ray of the scan, ``(n, 2)``: a return at its
-        range, a ray with no return at ``range_max``; each says the space from the scanner
-        (``sensor``) to its end is free. None: the returns only.
 
         Returns the current tracks ``(m, 5)``: ``(x, y, vx, vy, radius)``, world frame.
         """
@@ -330,7 +309,7 @@ class LidarTracker:
         self.last_stamp = stamp
         pose = np.asarray(pose, dtype=np.float64)
         kalman_predict(self.x, self.P, dt, self.accel_var)
-        z, cov = self.measure(points, pose, rays)
+        z, cov = self.measure(points, pose)
         rows, cols = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
         if len(self.x) and len(z):
             cost = np.hypot(*(self.x[:, None, :2] - z[None]).transpose(2, 0, 1))
@@ -563,10 +542,8 @@ class TrackerBatch:
             hit = (r >= self.range_min) & (r < self.range_max)
             points = np.empty((int(hit.sum()), 2))
             points[:, 0], points[:, 1] = r[hit] * self._cos[hit], r[hit] * self._sin[hit]
-            rays = np.c_[r * self._cos, r * self._sin][r >= self.range_min]
             pose_i = np.array(pose[i], dtype=np.float64)
-            stamp = float(steps[i]) * self.dt
-            self._tracks[i] = self.trackers[i].update(points, pose_i, stamp, rays)
+            self._tracks[i] = self.trackers[i].update(points, pose_i, float(steps[i]) * self.dt)
         self._report()
 
     def _report(self) -> None:
