@@ -153,3 +153,17 @@ def test_navigator_on_sim_scans_takes_eval_actions_for_a_tracker_trained_model()
     assert driven.commands > 200 and driven.mismatches == 0
     ev = evaluate("env1-dynamic", model, episodes=6, seed=0)
     np.testing.assert_array_equal(driven.outcome, ev.episodes.outcome)
+
+
+@pytest.mark.parametrize("source", ["truth", "tracker"])
+def test_a_reset_of_no_environment_changes_nothing(source):
+    # The usual loop resets where episodes ended, and in most steps none did: an all-False mask
+    # is a no-op (it used to fail reshaping the obstacle tracks of zero rows).
+    core = NavCore("env1-dynamic", 4, seed=0, obstacle_source=source, **OPTIONS)
+    core.reset()
+    core.step(np.full(4, STAY))
+    obs, state = core.obs.copy(), core.get_state()
+    core.reset(np.zeros(4, dtype=bool))
+    np.testing.assert_array_equal(core.obs, obs)
+    for key, value in core.get_state().items():
+        np.testing.assert_array_equal(value, state[key])

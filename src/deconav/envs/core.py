@@ -345,7 +345,7 @@ class NavCore:
         n = len(pose)
         out = np.zeros((n, k, self.TRACK_VALUES), dtype=np.float32)
         if s.disc_pos.shape[1] == 0:
-            return out.reshape(n, -1)
+            return out.reshape(n, k * self.TRACK_VALUES)
         th = pose[:, 2:3]
         c, sn = np.cos(th), np.sin(th)
         rel = s.disc_pos[rows] - pose[:, None, :2]
@@ -363,7 +363,7 @@ class NavCore:
             out[:, :m, f] = pick(values, order, axis=1)
         out[:, :m] *= out[:, :m, :1]  # rows of unseen discs are all zeros
         np.clip(out, -1.0, 1.0, out=out)
-        return out.reshape(n, -1)
+        return out.reshape(n, k * self.TRACK_VALUES)
 
     def action_survival(self, rows: np.ndarray, seen: np.ndarray | None = None) -> np.ndarray:
         """``(len(rows), A)``: the share of the :attr:`EnvConfig.action_lookahead` steps the
@@ -449,6 +449,8 @@ class NavCore:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """New episodes where ``mask`` (all if None); their observations are refreshed."""
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
+        if len(rows) == 0:  # a mask of no environment (nothing ended this step)
+            return
         if self.site_layouts is not None:
             for i, floor in self.site_layouts.due(rows):
                 self._put_floor(i, floor)
