@@ -53,6 +53,15 @@ def _snap(core, rows, position: bool, velocity: bool) -> None:
                     tb.disc_vel[i, q] = s.disc_vel[i, j]
 
 
+def _returns(s, i: int, r_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Environment ``i``'s returns (rays reading less than ``r_max``) in the world frame."""
+    beams = s.ranges.shape[1]
+    angle = s.pose[i, 2] + np.arange(beams) * (2 * math.pi / beams)
+    hit = s.ranges[i] < r_max
+    r = s.ranges[i, hit].astype(np.float64)
+    return s.pose[i, 0] + r * np.cos(angle[hit]), s.pose[i, 1] + r * np.sin(angle[hit])
+
+
 def _visible(core, rows, new_episode: bool, memory: int) -> None:
     """The true discs some ray hit within the last ``memory`` scans, as the tracker's output."""
     tb, s = core.trackers, core.sim
@@ -61,13 +70,9 @@ def _visible(core, rows, new_episode: bool, memory: int) -> None:
         core._last_hit = np.full((core.num_envs, m), -(10**9))
     if new_episode:
         core._last_hit[rows] = -(10**9)
-    beams = s.ranges.shape[1]
     r_max = core.world.lidar.range_max
     for i in rows:
-        angle = s.pose[i, 2] + np.arange(beams) * (2 * math.pi / beams)
-        hit = s.ranges[i] < r_max
-        px = s.pose[i, 0] + s.ranges[i, hit] * np.cos(angle[hit])
-        py = s.pose[i, 1] + s.ranges[i, hit] * np.sin(angle[hit])
+        px, py = _returns(s, i, r_max)
         for j in range(m):
             if s.disc_active[i, j] and len(px):
                 near = np.hypot(px - s.disc_pos[i, j, 0], py - s.disc_pos[i, j, 1]).min()
@@ -79,12 +84,9 @@ def _visible(core, rows, new_episode: bool, memory: int) -> None:
 
 def _rays_on(s, i: int, j: int, r_max: float) -> int:
     """How many of environment ``i``'s rays return from its disc ``j``."""
-    beams = s.ranges.shape[1]
-    angle = s.pose[i, 2] + np.arange(beams) * (2 * math.pi / beams)
-    r = s.ranges[i].astype(np.float64)
-    px, py = s.pose[i, 0] + r * np.cos(angle), s.pose[i, 1] + r * np.sin(angle)
+    px, py = _returns(s, i, r_max)
     on = np.hypot(px - s.disc_pos[i, j, 0], py - s.disc_pos[i, j, 1]) < s.disc_radius[i, j] + 0.02
-    return int(np.sum(on & (r < r_max)))
+    return int(np.sum(on))
 
 
 def _errors(core, rows, out: list) -> None:

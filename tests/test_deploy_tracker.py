@@ -126,14 +126,7 @@ def test_a_disc_that_leaves_is_dropped():
 def _near_side_returns(centre, radius: float, beams: int) -> np.ndarray:
     """Base-frame returns of a disc at ``centre`` (base frame) for a ``beams``-ray scan from the
     origin: each ray's first crossing of the circle (ray-circle intersection, exact)."""
-    out = []
-    for a in np.arange(beams) * (2 * math.pi / beams):
-        u = np.array([math.cos(a), math.sin(a)])
-        t = float(u @ centre)
-        disc = t * t - (float(centre @ centre) - radius**2)
-        if disc >= 0.0 and t > 0.0:
-            out.append(u * (t - math.sqrt(disc)))
-    return np.array(out).reshape(-1, 2)
+    return _returns_of_discs(np.asarray(centre, float)[None], radius, beams)
 
 
 def test_disc_centre_is_the_circle_through_its_returns():
