@@ -90,19 +90,20 @@ def run_node(model: str, scenario: str | None = None, backend: str = "auto") -> 
 
     # The timer and the scan callback run on their own threads; after the final zero at
     # shutdown nothing else may be sent (rospy closes the topic under a late publish).
-    sending, stopped = threading.Lock(), [False]
+    sending, stopped = threading.Lock(), False
 
     def send(cmd, final: bool = False) -> None:
+        nonlocal stopped
         with sending:
-            if cmd is None or stopped[0]:
+            if cmd is None or stopped:
                 return
-            stopped[0] = final
+            stopped = final
             t = Twist()
             t.linear.x, t.angular.z = cmd
             try:
                 pub.publish(t)
             except rospy.ROSException:  # closed by a shutdown that came from elsewhere
-                stopped[0] = True
+                stopped = True
 
     def on_scan(msg) -> None:
         scan = LaserScan(np.asarray(msg.ranges, dtype=np.float64), msg.angle_min,

@@ -408,19 +408,14 @@ def _split_cluster(pts, pushed, pose, radius, rms_limit):
         bearing[i] = (b + math.pi) % (2.0 * math.pi) - math.pi
     order = np.argsort(bearing)
     pts, pushed = pts[order], pushed[order]
-    best, best_cut = np.inf, -1
+    best, two = np.inf, one
     for cut in range(1, k):
-        _, _, ra = _fit_rms(pts[:cut], pushed[:cut], radius)
-        _, _, rb = _fit_rms(pts[cut:], pushed[cut:], radius)
-        if ra <= rms_limit and rb <= rms_limit:
-            worst = max(ra, rb)
-            if worst < best:
-                best, best_cut = worst, cut
-    if best_cut < 0:
-        return one
-    ax, ay, _ = _fit_rms(pts[:best_cut], pushed[:best_cut], radius)
-    bx, by, _ = _fit_rms(pts[best_cut:], pushed[best_cut:], radius)
-    return np.array([[ax, ay, float(best_cut)], [bx, by, float(k - best_cut)]])
+        ax, ay, ra = _fit_rms(pts[:cut], pushed[:cut], radius)
+        bx, by, rb = _fit_rms(pts[cut:], pushed[cut:], radius)
+        if ra <= rms_limit and rb <= rms_limit and max(ra, rb) < best:
+            best = max(ra, rb)
+            two = np.array([[ax, ay, float(cut)], [bx, by, float(k - cut)]])
+    return two
 
 
 @njit(cache=True)
