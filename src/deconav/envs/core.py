@@ -449,8 +449,6 @@ class NavCore:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """New episodes where ``mask`` (all if None); their observations are refreshed."""
         rows = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
-        if len(rows) == 0:  # a mask of no environment (nothing ended this step)
-            return
         if self.site_layouts is not None:
             for i, floor in self.site_layouts.due(rows):
                 self._put_floor(i, floor)
