@@ -87,6 +87,9 @@ class NavCore:
     #: ``lookahead_scan``: a return this far (m) beyond a tracked disc's radius is still that
     #: disc's (a tracker's centre is off by a few centimetres).
     SCAN_TOLERANCE = 0.1
+    #: A site's tracker: a cluster of returns off the plan that no disc fits within this RMS
+    #: misfit (m) is clutter, not a mover (:class:`~deconav.envs.tracking.LidarTracker`).
+    CLUTTER_RMS = 0.05
 
     def __init__(
         self,
@@ -181,12 +184,15 @@ class NavCore:
         self.obstacle_states: Any = self.sim
         self.trackers = None
         if cfg.obstacle_source == "tracker":
-            if self.site_layouts is not None:  # a tracker knows one map today
-                raise DecoNavError(
-                    f"{sc.name}: obstacle_source: tracker runs on a fixed map, not a floor per "
-                    "environment yet; use truth on site scenarios"
-                )
-            self.trackers = TrackerBatch(world, n, world.episode.dt)
+            # On a site the tracker knows the plan, as the robot does: the clutter's returns
+            # are not the plan's, and only those that look like a disc are tracked.
+            self.trackers = TrackerBatch(
+                world, n, world.episode.dt, radius=_disc_radius(sc),
+                clutter_rms=self.CLUTTER_RMS if self.site_layouts is not None else None,
+            )  # fmt: skip
+            if self.site_layouts is not None:
+                for i in range(n):
+                    self._set_tracker_map(i)
             self.obstacle_states = self.trackers
 
     # -- maps ----------------------------------------------------------------------------------
@@ -242,12 +248,19 @@ class NavCore:
         self.plan_clear[i] = 0.0
         self.plan_clear[i, :h, :w] = field
 
+    def _set_tracker_map(self, i: int) -> None:
+        """Environment ``i``'s known plan as its tracker's static map."""
+        floor = self.site_layouts.floors[i]
+        self.trackers.set_map(i, floor.plan_clearance(), floor.arrays.origin, self.sim.res)
+
     def _put_floor(self, i: int, floor: SiteFloor) -> None:
         """Environment ``i`` on ``floor`` from its next episode on."""
         self.sim.set_layout(i, floor.arrays)
         self._set_map_frame(i, floor.arrays.world.grid)
         if self.plan_clear is not None:
             self._set_plan_clear(i)
+        if self.trackers is not None:
+            self._set_tracker_map(i)
         if self.reward_fields is not None:
             self.reward_fields.set_field(i, self._field(i, None))
         if self.hint_fields is not None and self.hint_fields is not self.reward_fields:
@@ -629,6 +642,17 @@ def _disc_speeds(scenario: Scenario) -> list[float]:
     if crowd is not None:
         speeds += [crowd.worker_speed[1], crowd.cart_speed[1]]
     return speeds
+
+
+def _disc_radius(scenario: Scenario) -> float | None:
+    """The radius a tracker reports for every track: the largest moving obstacle's (a site's
+    workers, carts and dropped material included); None: the tracker's default."""
+    scenario = scenario.drawn_from or scenario
+    radii = [d.radius for d in scenario.world.discs]
+    crowd = scenario.site.crowd if scenario.site is not None else None
+    if crowd is not None:
+        radii += [crowd.worker_radius, crowd.cart_radius, crowd.drop_radius[1]]
+    return max(radii, default=None)
 
 
 def _diagonal(scenario: Scenario) -> float:

@@ -201,6 +201,10 @@ class LidarTracker:
         sensor: the scanner's position in the robot's base frame (m), where the rays start.
         split_rms: a cluster whose returns miss the fitted circle by more than this (RMS, m,
             plus two standard deviations of the range noise) is two discs if a split fits.
+        clutter_rms: a cluster that neither one disc nor a split into two fits within this
+            (RMS, m, plus two standard deviations of the range noise) is not a mover but
+            something the map lacks (a pallet, a sheet: a site's clutter on its known plan),
+            and is not tracked; None: every cluster is tracked (a map that has everything).
     """
 
     def __init__(
@@ -219,11 +223,10 @@ class LidarTracker:
         confirm: int = 2,
         sensor: tuple[float, float] = (0.0, 0.0),
         split_rms: float = 0.015,
+        clutter_rms: float | None = None,
     ):
         sim = BatchSim(world, 1, seed=0)
-        self._clear = sim.clear_field
-        self._origin = sim.origin
-        self._inv_res = 1.0 / sim.res
+        self.set_map(sim.clear_field, sim.origin, sim.res)
         self.range_max = world.lidar.range_max
         self.radius = (
             radius if radius is not None else max((d.radius for d in world.discs), default=0.15)
@@ -240,7 +243,15 @@ class LidarTracker:
         self.velocity_var = velocity_std**2
         self.sensor = np.asarray(sensor, dtype=np.float64)
         self.split_rms = split_rms
+        self.clutter_rms = math.inf if clutter_rms is None else clutter_rms
         self.reset()
+
+    def set_map(self, clear: np.ndarray, origin, resolution: float) -> None:
+        """The static map whose returns are not tracked: its clearance field (m, float32),
+        the ``(x, y)`` of its corner cell's corner and its cell size (m)."""
+        self._clear = np.ascontiguousarray(clear, dtype=np.float32)
+        self._origin = np.asarray(origin, dtype=np.float64)
+        self._inv_res = 1.0 / float(resolution)
 
     def reset(self) -> None:
         """Drop every track."""
@@ -276,7 +287,7 @@ class LidarTracker:
         z, count = detect_discs(
             points, pose, self._clear, self._origin[0], self._origin[1],
             self._inv_res, self.static_tolerance, 4.0 * self.range_noise, self.radius,
-            self.cluster_gap, self.split_rms,
+            self.cluster_gap, self.split_rms, self.clutter_rms,
         )  # fmt: skip
         ray = z - pose[:2]
         rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
@@ -341,12 +352,13 @@ class LidarTracker:
 
 @njit(cache=True)
 def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius, gap,
-                 split_rms):  # fmt: skip
+                 split_rms, clutter_rms):  # fmt: skip
     """Disc centres ``(c, 2)`` in the world from base-frame returns ``points (k, 2)`` at
     ``pose``, and the returns of each ``(c,)``: the returns whose static-map clearance exceeds
     ``tolerance + noise4 * range``, clustered (:func:`_cluster_labels`), each cluster's centre
     fitted (:func:`fit_disc`), or two if it is two discs (:func:`_split_cluster`, misfit limit
-    ``split_rms`` plus two standard deviations of the range noise)."""
+    ``split_rms`` plus two standard deviations of the range noise); a cluster whose best fit
+    misses by more than ``clutter_rms`` (plus the same) is left out."""
     k = points.shape[0]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     world = np.empty((k, 2))
@@ -372,7 +384,10 @@ def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius
         mine = label[:n] == j
         pts, pushed = world[:n][mine], behind[:n][mine]
         d = math.hypot(pts[0, 0] - pose[0], pts[0, 1] - pose[1])
-        found = _split_cluster(pts, pushed, pose, radius, split_rms + 0.5 * noise4 * d)
+        noise2 = 0.5 * noise4 * d
+        found = _split_cluster(pts, pushed, pose, radius, split_rms + noise2)
+        if found[0, 3] > clutter_rms + noise2:
+            continue  # no disc: what the map lacks
         for q in range(found.shape[0]):
             out[m, 0], out[m, 1], size[m] = found[q, 0], found[q, 1], found[q, 2]
             m += 1
@@ -393,12 +408,13 @@ def _fit_rms(pts, pushed, radius):
 
 @njit(cache=True)
 def _split_cluster(pts, pushed, pose, radius, rms_limit):
-    """The discs ``(d, 3)`` (centre, returns) of one cluster: one, or two when no circle of the
-    radius fits its returns (RMS misfit above ``rms_limit``) and a split of the returns in
-    bearing order into two runs fits each run within it (two discs whose returns touch)."""
+    """The discs ``(d, 4)`` (centre, returns, RMS misfit of the fit) of one cluster: one, or
+    two when no circle of the radius fits its returns (RMS misfit above ``rms_limit``) and a
+    split of the returns in bearing order into two runs fits each run within it (two discs
+    whose returns touch; both rows carry the worse misfit)."""
     cx, cy, rms = _fit_rms(pts, pushed, radius)
     k = pts.shape[0]
-    one = np.array([[cx, cy, float(k)]])
+    one = np.array([[cx, cy, float(k), rms]])
     if rms <= rms_limit or k < 2:
         return one
     base = math.atan2(pts[0, 1] - pose[1], pts[0, 0] - pose[0])
@@ -414,7 +430,7 @@ def _split_cluster(pts, pushed, pose, radius, rms_limit):
         bx, by, rb = _fit_rms(pts[cut:], pushed[cut:], radius)
         if ra <= rms_limit and rb <= rms_limit and max(ra, rb) < best:
             best = max(ra, rb)
-            two = np.array([[ax, ay, float(cut)], [bx, by, float(k - cut)]])
+            two = np.array([[ax, ay, float(cut), best], [bx, by, float(k - cut), best]])
     return two
 
 
@@ -505,13 +521,14 @@ class TrackerBatch:
 
     Args:
         world: the known map, the lidar (beams, range) and the discs' radius (see
-            :class:`LidarTracker`).
+            :class:`LidarTracker`); an environment may be given its own map (:meth:`set_map`).
         num_envs: environments (one tracker each).
         dt: the control period (s).
+        **tracker: further :class:`LidarTracker` arguments (``radius``, ``clutter_rms``).
     """
 
-    def __init__(self, world: WorldSpec, num_envs: int, dt: float):
-        self.trackers = [LidarTracker(world, dt) for _ in range(num_envs)]
+    def __init__(self, world: WorldSpec, num_envs: int, dt: float, **tracker):
+        self.trackers = [LidarTracker(world, dt, **tracker) for _ in range(num_envs)]
         self.dt = dt
         lidar = world.lidar
         self.range_min, self.range_max = lidar.range_min, lidar.range_max
@@ -519,6 +536,10 @@ class TrackerBatch:
         self._cos, self._sin = np.cos(angles), np.sin(angles)
         self._tracks = [np.zeros((0, 5)) for _ in range(num_envs)]
         self._report()
+
+    def set_map(self, i: int, clear: np.ndarray, origin, resolution: float) -> None:
+        """Environment ``i``'s known map (:meth:`LidarTracker.set_map`), from its next scan."""
+        self.trackers[i].set_map(clear, origin, resolution)
 
     def reset(self, rows: np.ndarray) -> None:
         """Drop the tracks of environments ``rows`` (their new episodes)."""
