@@ -12,6 +12,7 @@ from deconav.envs.core import NavCore
 from deconav.envs.scenario import load_scenario
 from deconav.envs.tracking import LidarTracker
 from deconav.sim import BatchSim
+from test_env_tracker import OPEN_PATROL
 
 MODEL = "models/env1-dynamic/ppo-sca-lookahead"
 
@@ -315,3 +316,44 @@ def test_two_discs_whose_returns_touch_are_two_centres():
             err = np.hypot(*(z[:, None] - centres[None]).transpose(2, 0, 1)).min(axis=1)
             worst[beams] = max(worst[beams], float(err.max()))
     assert worst[360] < 1e-6 and worst[72] < 0.15  # a one-ray side: within its radius
+
+
+def _face_returns(x: float, half: float, beams: int, turn: int) -> np.ndarray:
+    """Base-frame returns of a straight face ``x`` from the robot, ``half`` to each side (a
+    pallet's side facing it) in the direction of ray ``turn``: each ray's crossing of the
+    line (exact)."""
+    a = np.arange(beams) * (2.0 * math.pi / beams)
+    a = (a + math.pi) % (2.0 * math.pi) - math.pi
+    hit = (np.abs(a) < math.pi / 2) & (np.abs(x * np.tan(a)) <= half)
+    t = turn * 2.0 * math.pi / beams
+    face = np.c_[np.full(hit.sum(), x), x * np.tan(a[hit])]
+    return face @ np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+
+
+def test_a_tracker_on_a_plan_that_lacks_the_clutter_tracks_the_discs_only(tmp_path):
+    # On a site the map is the known plan, without the stacks: their returns are off the map
+    # too. A pallet's face (straight, 1.0-1.6 m wide) fits no disc of a site's radius (0.3 m),
+    # nor two, so with clutter_rms (NavCore's) it is left out; a disc, or two touching discs,
+    # beside it are still tracked, their centres exact from 360 rays. Without clutter_rms the
+    # face is a "disc" as well. (A face up to about 0.6 m long passes for two touching discs:
+    # shape alone cannot tell, and 55 % of the clutter's clusters on a site are one return.)
+    (tmp_path / "room.yaml").write_text(OPEN_PATROL)  # an empty 6 m room
+    world = load_scenario(str(tmp_path / "room.yaml")).world
+    pose = np.array([0.0, 0.0, 0.0])
+    common = dict(radius=0.3, range_noise=0.0)
+    site = LidarTracker(world, 0.2, clutter_rms=NavCore.CLUTTER_RMS, **common)
+    plain = LidarTracker(world, 0.2, **common)
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        side = rng.choice([-1, 1])
+        face = _face_returns(rng.uniform(0.8, 1.1), rng.uniform(0.5, 0.8), 360, side * 50)
+        d, b = rng.uniform(1.4, 1.8), -side * rng.uniform(0.4, 0.6)  # away from the face
+        centres = np.array([[d * math.cos(b), d * math.sin(b)]])
+        if rng.random() < 0.5:  # a second disc touching the first
+            centres = np.r_[centres, centres + [[0.0, -side * 0.62]]]
+        points = np.r_[face, _returns_of_discs(centres, 0.3, 360)]
+        z = site.detect(points, pose) - pose[:2]
+        assert len(z) == len(centres)
+        err = np.hypot(*(z[:, None] - centres[None]).transpose(2, 0, 1)).min(axis=1)
+        assert err.max() < 1e-6
+        assert len(plain.detect(points, pose)) > len(centres)

@@ -85,10 +85,13 @@ def test_tracker_observations_match_the_true_discs_on_a_clear_scene(tmp_path):
     assert np.unique(truth.obs[:, lay["action_lookahead"]]).size > 3  # the lookahead varies
 
 
-def test_core_state_restores_the_trackers_bit_for_bit():
+@pytest.mark.parametrize("scenario", ["env1-dynamic", "site-dynamic"])
+def test_core_state_restores_the_trackers_bit_for_bit(scenario):
+    # On a site the other core starts on other floors: the state brings the floors back, and
+    # with them each tracker's plan.
     opts = dict(OPTIONS, obstacle_source="tracker")
-    a = NavCore("env1-dynamic", 6, seed=5, **opts)
-    b = NavCore("env1-dynamic", 6, seed=99, **opts)
+    a = NavCore(scenario, 6, seed=5, **opts)
+    b = NavCore(scenario, 6, seed=99, **opts)
     a.reset()
     b.reset()
     rng = np.random.default_rng(0)
@@ -108,7 +111,7 @@ def test_core_state_restores_the_trackers_bit_for_bit():
     b.set_state(state)
     later = rng.integers(0, 15, (30, 6))
     np.testing.assert_array_equal(run(a, later), run(b, later))
-    truth = NavCore("env1-dynamic", 6, seed=5, **OPTIONS)
+    truth = NavCore(scenario, 6, seed=5, **OPTIONS)
     with pytest.raises(ValueError, match="tracker"):
         truth.set_state(state)
 
@@ -167,3 +170,58 @@ def test_a_reset_of_no_environment_changes_nothing(source):
     np.testing.assert_array_equal(core.obs, obs)
     for key, value in core.get_state().items():
         np.testing.assert_array_equal(value, state[key])
+
+
+# Generated floors without clutter or dropped material: the known plan is the whole static map,
+# so every return off a floor's plan is a worker's or a cart's.
+CLEAR_SITE = """\
+name: clear-site
+description: site-dynamic floors without clutter
+extends: site-dynamic
+clutter: {pallets: 0, stacks: 0, sheets: 0, scaffolds: 0, buckets: 0, drums: 0,
+          partial_walls: 0}
+crowd: {workers: [1, 3], worker_speed: [0.1, 0.3], pause: [2.0, 10.0], carts: [0, 1],
+        drops: [0, 0]}
+"""
+
+
+def test_on_a_site_each_tracker_reads_its_own_floor_plan(tmp_path):
+    # Four environments, each on its own generated floor, a new floor at every episode: a
+    # tracker on any plan but its own would track that floor's walls. Every track lies on a
+    # true mover, the movers the scan hits are tracked, and after the floors change each
+    # tracker holds its new floor's plan.
+    path = tmp_path / "clear-site.yaml"
+    path.write_text(CLEAR_SITE)
+    n = 4
+    core = NavCore(str(path), n, seed=list(range(n)), obstacle_source="tracker",
+                   layout_episodes=1, **OPTIONS)  # fmt: skip
+    core.reset()
+    s, rng = core.sim, np.random.default_rng(0)
+    beams = core.world.lidar.beams
+    angles = np.arange(beams) * (2.0 * np.pi / beams)
+    seen = found = tracks = stray = 0
+    floors = {i: core.site_layouts.floors[i].seed for i in range(n)}
+    for _ in range(150):
+        for i in range(n):
+            assert core.trackers.trackers[i]._clear is core.site_layouts.floors[i].plan_clearance()
+            on = s.disc_active[i]
+            discs, tr = s.disc_pos[i, on], core.trackers._tracks[i]
+            r = s.ranges[i].astype(np.float64)
+            hit = r < core.world.lidar.range_max
+            x, y, th = s.pose[i]
+            ends = np.c_[x + r[hit] * np.cos(th + angles[hit]), y + r[hit] * np.sin(th + angles[hit])]  # fmt: skip
+            for (dx, dy), rad in zip(discs, s.disc_radius[i, on], strict=True):
+                if np.any(np.abs(np.hypot(ends[:, 0] - dx, ends[:, 1] - dy) - rad) < 0.02):
+                    seen += 1
+                    found += bool(len(tr)) and np.hypot(*(tr[:, :2] - [dx, dy]).T).min() < 0.3
+            tracks += len(tr)
+            if len(tr):
+                near = np.hypot(*(tr[:, None, :2] - discs[None]).transpose(2, 0, 1))
+                stray += int(np.sum(near.min(axis=1, initial=9.0) > 0.45))
+        out = core.step(rng.integers(0, core.single_action_space.n, n))
+        if (done := out["terminated"] | out["truncated"]).any():
+            core.reset(done)
+    changed = sum(core.site_layouts.floors[i].seed != floors[i] for i in range(n))
+    print("STATS", seen, found / seen, tracks, stray, changed)
+    assert changed >= 2 and seen > 100
+    assert found >= 0.9 * seen and stray <= 0.02 * tracks
