@@ -104,7 +104,10 @@ class Navigator:
         if self.reads_obstacles and tracker:
             from deconav.envs.tracking import LidarTracker
 
-            self.tracker = LidarTracker(self.core.world, self.period, sensor=laser_pose[:2])
+            self.tracker = LidarTracker(
+                self.core.world, self.period, sensor=laser_pose[:2], **self.core.tracker_options()
+            )
+            self.tracker.set_map(*self.core.tracker_map(0))
         self.status = DRIVING
         self.reason = ""
         self.reset()

@@ -186,10 +186,7 @@ class NavCore:
         if cfg.obstacle_source == "tracker":
             # On a site the tracker knows the plan, as the robot does: the clutter's returns
             # are not the plan's, and only those that look like a disc are tracked.
-            self.trackers = TrackerBatch(
-                world, n, world.episode.dt, radius=_disc_radius(sc),
-                clutter_rms=self.CLUTTER_RMS if self.site_layouts is not None else None,
-            )  # fmt: skip
+            self.trackers = TrackerBatch(world, n, world.episode.dt, **self.tracker_options())
             if self.site_layouts is not None:
                 for i in range(n):
                     self._set_tracker_map(i)
@@ -248,10 +245,24 @@ class NavCore:
         self.plan_clear[i] = 0.0
         self.plan_clear[i, :h, :w] = field
 
-    def _set_tracker_map(self, i: int) -> None:
-        """Environment ``i``'s known plan as its tracker's static map."""
+    def tracker_options(self) -> dict[str, Any]:
+        """The :class:`~deconav.envs.tracking.LidarTracker` settings of this scenario (the
+        navigator's too): the largest mover's radius; on a site, whose known plan lacks the
+        clutter, ``clutter_rms``."""
+        site = self.site_layouts is not None
+        return dict(radius=_disc_radius(self.scenario),
+                    clutter_rms=self.CLUTTER_RMS if site else None)  # fmt: skip
+
+    def tracker_map(self, i: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Environment ``i``'s known plan as a tracker's static map (``LidarTracker.set_map``):
+        its clearance, origin and cell size."""
+        if self.site_layouts is None:
+            return self.sim.clear_field, self.sim.origin, self.sim.res
         floor = self.site_layouts.floors[i]
-        self.trackers.set_map(i, floor.plan_clearance(), floor.arrays.origin, self.sim.res)
+        return floor.plan_clearance(), floor.arrays.origin, self.sim.res
+
+    def _set_tracker_map(self, i: int) -> None:
+        self.trackers.set_map(i, *self.tracker_map(i))
 
     def _put_floor(self, i: int, floor: SiteFloor) -> None:
         """Environment ``i`` on ``floor`` from its next episode on."""

@@ -65,7 +65,8 @@ class EnvOptions:
     (:class:`~deconav.envs.tracking.TrackerBatch`: returns the static map does not explain,
     clustered, constant-velocity Kalman tracks, radius the scenario's largest disc's), the
     navigator's tracker on a robot (:mod:`deconav.deploy.navigator`): train on what the robot
-    will see."""
+    will see. On a site scenario each environment's tracker knows its floor's plan, not the
+    clutter, and leaves out the clusters of returns that no disc fits (a pallet's face)."""
     lookahead_switch: bool = False
     """With ``action_lookahead``: after each action's first step, the best of all actions may be
     held for the rest of the horizon (is there a way out after this action?), instead of the
