@@ -15,8 +15,9 @@ scenario, the same seeds, with the tracker's output replaced after every scan by
 
 One JSON line per variant, then one for all, with the tracker's errors: for every true disc
 within 1.5 m of its robot at every step, the nearest track's position and velocity error (90th
-percentiles), by the rays that hit the disc (0: hidden or between rays, a track coasting);
-``--errors``: those alone. A diagnosis, not a feature: it swaps the arrays
+percentiles), by the rays that hit the disc (0: hidden or between rays, a track coasting), and
+the share of the reported tracks more than 0.3 m from every true disc (``stray_tracks``: on a
+site, mostly clutter the known plan lacks); ``--errors``: those alone. A diagnosis, not a feature: it swaps the arrays
 of ``NavCore.trackers`` (:class:`~deconav.envs.tracking.TrackerBatch`) after each update.
 """
 
@@ -89,11 +90,16 @@ def _rays_on(s, i: int, j: int, r_max: float) -> int:
     return int(np.sum(on))
 
 
-def _errors(core, rows, out: list) -> None:
+def _errors(core, rows, out: list, strays: list) -> None:
     """Per true disc within 1.5 m of its robot: the rays on it, and the position and velocity
-    error of the nearest track within 0.3 m (NaN: no track)."""
+    error of the nearest track within 0.3 m (NaN: no track); per environment, its reported
+    tracks and those 0.3 m or more from every true disc."""
     tb, s, r_max = core.trackers, core.sim, core.world.lidar.range_max
     for i in rows:
+        mine = tb.disc_pos[i, tb.disc_active[i]]
+        true = s.disc_pos[i, s.disc_active[i]]
+        near = np.hypot(*(mine[:, None] - true[None]).transpose(2, 0, 1))
+        strays.append((len(mine), int(np.sum(near.min(axis=1, initial=np.inf) >= 0.3))))
         for j in np.flatnonzero(s.disc_active[i]):
             if np.hypot(*(s.disc_pos[i, j] - s.pose[i, :2])) - s.disc_radius[i, j] > 1.5:
                 continue
@@ -119,14 +125,14 @@ def _error_summary(samples: list) -> dict:
     return out
 
 
-def _replaced(variant: str, errors: list | None = None):
+def _replaced(variant: str, errors: list | None = None, strays: list | None = None):
     def track(self, rows, new_episode=False):
         _track(self, rows, new_episode)
         if self.trackers is None:
             return
         if variant == "tracker":
             if errors is not None:
-                _errors(self, rows, errors)
+                _errors(self, rows, errors, strays)
             return
         if variant.startswith("true-"):
             part = variant.removeprefix("true-")
@@ -147,9 +153,9 @@ def main() -> None:
     policy = load_checked_policy(args.model)
     scenario = policy.scenario
     seeds = range(args.seed, args.seed + args.episodes)
-    rows, errors = [], []
+    rows, errors, strays = [], [], []
     for variant in ("tracker",) if args.errors else VARIANTS:
-        core_module.NavCore._track = _replaced(variant, errors)
+        core_module.NavCore._track = _replaced(variant, errors, strays)
         options = dict(policy.env_options())
         if variant == "truth":
             options["obstacle_source"] = "truth"
@@ -160,6 +166,8 @@ def main() -> None:
     core_module.NavCore._track = _track
     summary = {"model": args.model, "episodes": args.episodes, "rows": rows}
     summary["errors"] = _error_summary(errors)
+    tracks, stray = np.sum(np.array(strays, dtype=np.int64).reshape(-1, 2), axis=0)
+    summary["stray_tracks"] = round(float(stray / max(tracks, 1)), 3)
     print(json.dumps(summary))
 
 

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from deconav.agents.policy import load_policy
 from deconav.evaluation.evaluate import evaluate
@@ -88,27 +89,34 @@ def test_the_env2_lookahead_policy_does_what_its_record_says():
 
 
 def test_the_generalist_is_traceable_and_drives_held_out_floors_as_recorded():
-    """The generalist (issue 23): trained on generated floors only, in two phases (site-dynamic,
-    then 1 M steps more from phase 1's weights with the scan in the lookahead), each traceable;
-    its record on held-out floors (seeds from 1e9) re-measured on the first 40 episodes; its
-    observation uses one goal scale on every map and the path hint of the known plan."""
+    """The generalist (issue 23): trained on generated floors only, in three phases on
+    site-dynamic (true movers; + the scan in the lookahead; + movers from the lidar tracker),
+    each from the weights of the one before and traceable, all of them within 2 h of training; its record on held-out floors (seeds from
+    1e9) re-measured on the first 40 episodes; its observation uses one goal scale on every
+    map, the path hint of the known plan and the lidar tracker."""
     from deconav.envs.sites import HELD_OUT_SEED
 
-    first, d = MODELS / "sites" / "generalist-phase1", MODELS / "sites" / "generalist"
-    info = json.loads((first / "info.json").read_text())
-    assert info["scenario"] == "site-dynamic" and info["seed"] == 0 and len(info["commit"]) == 40
-    assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
-    info = json.loads((d / "info.json").read_text())
-    assert info["scenario"] == "site-dynamic" and info["seed"] == 1 and len(info["commit"]) == 40
-    assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
+    sites = MODELS / "sites"
+    chain = ["generalist-phase1", "generalist-phase2", "generalist"]
+    seeds, wall = [0, 1, 4], 0
+    for k, name in enumerate(chain):
+        info = json.loads((sites / name / "info.json").read_text())
+        assert info["scenario"] == "site-dynamic" and info["seed"] == seeds[k], name
+        assert len(info["commit"]) == 40
+        assert info["train_command"].startswith("deconav train site-dynamic --algo ppo-sca ")
+        wall += info["train_wall_time_s"]
+        if k:
+            config = yaml.safe_load((sites / name / "config.yaml").read_text())
+            # (phase 3 ran when phase 2 was models/sites/generalist: its config says so)
+            assert Path(config["init_model"]).parent.name in (chain[k - 1], "generalist"), name
+    assert wall <= 2 * 3600
+    d = sites / "generalist"
     policy = load_policy(d)
-    assert policy.config.init_model == "models/sites/generalist-phase1/model.pt"
-    assert info["train_wall_time_s"] + info["phase1_train_wall_time_s"] <= 2 * 3600
     record = json.loads((d / "eval.json").read_text())
     assert record["scenario"] == "site-static" and record["seed"] >= HELD_OUT_SEED
     options = policy.env_options()
     assert options["goal_scale"] == 10.0 and options["path_hint"] and options["action_lookahead"]
-    assert options["lookahead_scan"]
+    assert options["lookahead_scan"] and options["obstacle_source"] == "tracker"
     ev = evaluate("site-static", str(d), episodes=40, seed=record["seed"])
     assert ev.summary()["success_rate"] >= record["success_rate"] - 0.15
 

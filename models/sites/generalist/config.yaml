@@ -1,7 +1,7 @@
 scenario: site-dynamic
 algo: ppo-sca
-total_steps: 1000000
-seed: 1
+total_steps: 2000000
+seed: 4
 num_envs: 32
 env:
   action_type: discrete
@@ -21,7 +21,7 @@ env:
   map_pose: false
   obstacle_tracks: 3
   action_lookahead: 20
-  obstacle_source: truth
+  obstacle_source: tracker
   lookahead_switch: true
   lookahead_turnback: true
   lookahead_reflect: true
@@ -37,7 +37,7 @@ env:
 n_steps: 128
 gamma: 0.995
 gae_lambda: 0.95
-lr: 3.0e-05
+lr: 0.0001
 anneal_lr: true
 update_epochs: 10
 num_minibatches: 4
@@ -65,7 +65,7 @@ aux_feature_grad: 1.0
 aux_to_policy: true
 aux_logvar_min: -10.0
 aux_logvar_max: 5.0
-init_model: models/sites/generalist-phase1/model.pt
+init_model: models/sites/generalist/model.pt
 actor_frozen_steps: 0
 eval_every: 0
 eval_episodes: 100

@@ -1,5 +1,5 @@
-# The generalist, phase 3 (issue 23): phase 2's policy (generalist-tune.yaml, models/sites/
-# generalist) learns 2 M more steps on site-dynamic with the movers from the lidar tracker on
+# The generalist, phase 3, shipped as models/sites/generalist (issue 23): phase 2's policy (generalist-tune.yaml, models/sites/
+# generalist-phase2; it was models/sites/generalist when this phase ran) learns 2 M more steps on site-dynamic with the movers from the lidar tracker on
 # the floor's known plan (obstacle_source: tracker) instead of their true states: what a robot
 # sees. Why: docs/sites.md.
 # deconav train site-dynamic --algo ppo-sca --config src/deconav/agents/configs/generalist-lidar.yaml --seed 4
@@ -25,7 +25,7 @@ env:
   layout_episodes: 10
 gamma: 0.995
 lr: 0.0001
-init_model: models/sites/generalist/model.pt
+init_model: models/sites/generalist-phase2/model.pt
 ent_coef: 0.003
 reward_scale: 0.1
 hidden_sizes: [128, 128]

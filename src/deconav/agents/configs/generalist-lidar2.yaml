@@ -1,6 +1,7 @@
-# The generalist, phase 4 (issue 23): phase 3's policy (generalist-lidar.yaml, shipped as
-# models/sites/generalist-phase3) learns 1.4 M more steps on site-dynamic from the lidar
-# tracker, at half its learning rate. Why: docs/sites.md.
+# A phase 4 of the generalist, tried and not shipped (issue 23): phase 3's policy
+# (generalist-lidar.yaml, models/sites/generalist) trained 1.4 M more steps on site-dynamic from
+# the lidar tracker at half its learning rate. Over 1000 held-out site-dynamic floors it drove
+# as phase 3 did (79.1 % against 79.2 %), so phase 3 is shipped. docs/sites.md.
 # deconav train site-dynamic --algo ppo-sca --config src/deconav/agents/configs/generalist-lidar2.yaml --seed 5
 algo: ppo-sca
 total_steps: 1400000
@@ -24,7 +25,7 @@ env:
   layout_episodes: 10
 gamma: 0.995
 lr: 0.00005
-init_model: models/sites/generalist-phase3/model.pt
+init_model: models/sites/generalist/model.pt
 ent_coef: 0.003
 reward_scale: 0.1
 hidden_sizes: [128, 128]

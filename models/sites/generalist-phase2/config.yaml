@@ -1,0 +1,77 @@
+scenario: site-dynamic
+algo: ppo-sca
+total_steps: 1000000
+seed: 1
+num_envs: 32
+env:
+  action_type: discrete
+  linear_levels:
+  - 0.0
+  - 0.11
+  - 0.22
+  angular_levels:
+  - -1.5
+  - -0.75
+  - 0.0
+  - 0.75
+  - 1.5
+  frame_stack: 1
+  beams: 72
+  path_hint: true
+  map_pose: false
+  obstacle_tracks: 3
+  action_lookahead: 20
+  obstacle_source: truth
+  lookahead_switch: true
+  lookahead_turnback: true
+  lookahead_reflect: true
+  lookahead_scan: true
+  goal_scale: 10.0
+  layout_episodes: 10
+  lidar_scale: linear
+  reward: default
+  reward_options:
+    collision_penalty: -60.0
+    progress_metric: geodesic
+    geodesic_resolution: 0.1
+n_steps: 128
+gamma: 0.995
+gae_lambda: 0.95
+lr: 3.0e-05
+anneal_lr: true
+update_epochs: 10
+num_minibatches: 4
+clip_coef: 0.2
+clip_vloss: false
+ent_coef: 0.003
+vf_coef: 0.5
+max_grad_norm: 0.5
+target_kl: 0.03
+norm_adv: true
+reward_scale: 0.1
+hidden_sizes:
+- 128
+- 128
+activation: tanh
+init_log_std: -0.5
+credit_assignment: true
+ca_segments: 4
+ca_kappa: 0.5
+ca_lambda: 0.5
+aux: true
+aux_coef: 0.1
+aux_beta: 0.5
+aux_feature_grad: 1.0
+aux_to_policy: true
+aux_logvar_min: -10.0
+aux_logvar_max: 5.0
+init_model: models/sites/generalist-phase1/model.pt
+actor_frozen_steps: 0
+eval_every: 0
+eval_episodes: 100
+eval_seed: 1000000
+checkpoint_every: 200000
+checkpoint_seconds: 600.0
+tensorboard: true
+sim_threads: 1
+update_threads: 2
