@@ -150,6 +150,13 @@ def place_by_free_rays(hit, sensor, ends, radius, tolerance, samples=41):
     ux, uy = hit[0] - sensor[0], hit[1] - sensor[1]
     d = max(math.hypot(ux, uy), 1e-9)
     ux, uy = ux / d, uy / d
+    # Every sample lies one radius from the hit, so a segment farther than two radii from the
+    # hit enters none of their discs: test only the others (the same answers, a few rays).
+    near = np.zeros(ends.shape[0], dtype=np.bool_)
+    for e in range(ends.shape[0]):
+        near[e] = _seen_through(hit[0], hit[1], 2.0 * radius + 1e-9, sensor, ends[e : e + 1],
+                                tolerance)  # fmt: skip
+    ends = ends[near]
     cs = np.empty((samples, 2))
     keep = np.ones(samples, dtype=np.bool_)
     for k in range(samples):
@@ -293,16 +300,12 @@ class LidarTracker:
         rng = np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)
         var = self.meas_var + (self.range_noise * rng) ** 2 / count
         cov = var[:, None, None] * np.eye(2)
-        single = np.flatnonzero(count == 1)
-        if len(single):
+        if np.any(count == 1):
             c, s = math.cos(pose[2]), math.sin(pose[2])
             rot = np.array([[c, -s], [s, c]])
             sensor, ends = pose[:2] + rot @ self.sensor, pose[:2] + points @ rot.T
-            for j in single:
-                hit = z[j] - self.radius * ray[j] / rng[j]
-                tol = 0.005 + 3.0 * self.range_noise * rng[j]
-                z[j], extra = place_by_free_rays(hit, sensor, ends, self.radius, tol)
-                cov[j] += extra
+            _place_single_ray_discs(z, cov, count, ray, rng, sensor, ends, self.radius,
+                                    self.range_noise)  # fmt: skip
         return z, cov
 
     def update(
@@ -392,6 +395,22 @@ def detect_discs(points, pose, clear, ox, oy, inv_res, tolerance, noise4, radius
             out[m, 0], out[m, 1], size[m] = found[q, 0], found[q, 1], found[q, 2]
             m += 1
     return out[:m].copy(), size[:m].copy()
+
+
+@njit(cache=True)
+def _place_single_ray_discs(z, cov, count, ray, rng, sensor, ends, radius, range_noise):
+    """:func:`place_by_free_rays` for every centre ``z`` seen by one return (``count``), in
+    place: its centre, and its spread added to ``cov``."""
+    hit = np.empty(2)
+    for j in range(z.shape[0]):
+        if count[j] != 1:
+            continue
+        for a in range(2):
+            hit[a] = z[j, a] - radius * ray[j, a] / rng[j]
+        tol = 0.005 + 3.0 * range_noise * rng[j]
+        mean, extra = place_by_free_rays(hit, sensor, ends, radius, tol)
+        z[j, 0], z[j, 1] = mean[0], mean[1]
+        cov[j] += extra
 
 
 @njit(cache=True)
