@@ -16,9 +16,10 @@ scenario, the same seeds, with the tracker's output replaced after every scan by
 One JSON line per variant, then one for all, with the tracker's errors: for every true disc
 within 1.5 m of its robot at every step, the nearest track's position and velocity error (90th
 percentiles), by the rays that hit the disc (0: hidden or between rays, a track coasting), and
-the share of the reported tracks more than 0.3 m from every true disc (``stray_tracks``: on a
-site, mostly clutter the known plan lacks); ``--errors``: those alone. A diagnosis, not a feature: it swaps the arrays
-of ``NavCore.trackers`` (:class:`~deconav.envs.tracking.TrackerBatch`) after each update.
+the share of the reported tracks 0.3 m or more from every true disc (``stray_tracks``: on a
+site, mostly clutter the known plan lacks); ``--errors``: those alone. A diagnosis, not a
+feature: it swaps the arrays of ``NavCore.trackers``
+(:class:`~deconav.envs.tracking.TrackerBatch`) after each update.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
-# The generalist, phase 3, shipped as models/sites/generalist (issue 23): phase 2's policy (generalist-tune.yaml, models/sites/
-# generalist-phase2; it was models/sites/generalist when this phase ran) learns 2 M more steps on site-dynamic with the movers from the lidar tracker on
-# the floor's known plan (obstacle_source: tracker) instead of their true states: what a robot
-# sees. Why: docs/sites.md.
+# The generalist, phase 3, shipped as models/sites/generalist (issue 23): phase 2's policy
+# (generalist-tune.yaml, models/sites/generalist-phase2; it was models/sites/generalist when
+# this phase ran) learns 2 M more steps on site-dynamic with the movers from the lidar tracker
+# on the floor's known plan (obstacle_source: tracker) instead of their true states: what a
+# robot sees. Why: docs/sites.md.
 # deconav train site-dynamic --algo ppo-sca --config src/deconav/agents/configs/generalist-lidar.yaml --seed 4
 algo: ppo-sca
 total_steps: 2000000
