@@ -381,9 +381,6 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
                 return
             time.sleep(0.2)
 
-    # Python's own Ctrl-C handler, whatever an earlier test in this worker left installed
-    # (seen in full runs only: the Ctrl-C then never raised).
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     backend = RayBackend(cluster)
     threading.Thread(target=ctrl_c_once_under_way, daemon=True).start()
     try:
@@ -391,7 +388,6 @@ def test_ctrl_c_stops_the_cluster_run_and_a_rerun_resumes(cluster, tmp_path, mon
             run_jobs([job], echo=lambda _: None, backend=backend)
     finally:
         backend.close()
-        signal.signal(signal.SIGINT, previous)
     assert (tmp_path / run / "checkpoint.pt").is_file() and not job.done
     stopped_at = len(metrics.read_text().splitlines()) - 1
     assert stopped_at < 100  # stopped, not run to the end
